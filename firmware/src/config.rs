@@ -1,0 +1,72 @@
+//! Compile-time capacities and run-time parameters, in one place.
+//!
+//! Capacities (`const`s) size every buffer in the firmware; parameters ([`ObuConfig`]) are the
+//! numbers a reader may want to change, each with its unit and source. The defaults reproduce the
+//! paper as `DESIGN.md` reads it.
+
+/// Angular slices of the circular projection (paper Fig. 2: 5 × 3 grid).
+pub const SLICES: usize = 5;
+/// Range rings of the circular projection.
+pub const RINGS: usize = 3;
+/// Cells of the circular projection, ring-major: `cell = ring * SLICES + slice`.
+pub const CELLS: usize = SLICES * RINGS;
+/// Cell categories of Table I.
+pub const CATEGORIES: usize = 13;
+/// Input planes of the Q-network: 13 one-hot category planes and one network-load plane.
+pub const PLANES: usize = CATEGORIES + 1;
+/// The state window W in ticks (1 s at 10 Hz; `DESIGN.md` §1).
+pub const WINDOW: usize = 10;
+/// Length of the network input tensor, planes × time × cells.
+pub const INPUT_LEN: usize = PLANES * WINDOW * CELLS;
+
+/// Most objects one CPM carries (and most local detections handed in per tick).
+pub const MAX_OBJECTS: usize = 64;
+
+/// Run-time parameters of the OBU, with the paper's defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObuConfig {
+    /// Radial width of one range ring, metres (3 rings × 25 m = the 75 m evaluation radius).
+    pub ring_width_m: f32,
+    /// Half-angle of the field of view either side of the heading, radians (three roof cameras
+    /// cover the half-plane ahead: π/2).
+    pub fov_half_angle_rad: f32,
+    /// Share of a cell's angular width that must lie in shadow for the cell to be Occluded.
+    pub occlusion_min_share: f32,
+    /// Channel capacity γ, bits per second (paper: 6 Mbit/s).
+    pub gamma_bps: f32,
+    /// Tick length τ, seconds (paper: 100 ms).
+    pub tau_s: f32,
+    /// Busy-ratio thresholds between ψ levels 1|2, 2|3, 3|4, 4|5 (ETSI TS 102 687 DCC reactive
+    /// thresholds for packets ≤ 500 µs).
+    pub psi_thresholds: [f32; 4],
+    /// BSM size on air, bytes (SAE J2735 with security overhead, about 300 B).
+    pub bsm_bytes: u32,
+    /// CPM header and station data, bytes (Thandavarayan et al., IEEE Access 2020).
+    pub cpm_header_bytes: u32,
+    /// Bytes per perceived object in a CPM.
+    pub cpm_object_bytes: u32,
+    /// Bytes of the sensor-information container, sent once a second.
+    pub cpm_sensor_info_bytes: u32,
+}
+
+impl ObuConfig {
+    /// The paper's values as `DESIGN.md` reads them.
+    pub const PAPER: ObuConfig = ObuConfig {
+        ring_width_m: 25.0,
+        fov_half_angle_rad: core::f32::consts::FRAC_PI_2,
+        occlusion_min_share: 0.5,
+        gamma_bps: 6.0e6,
+        tau_s: 0.1,
+        psi_thresholds: [0.30, 0.40, 0.50, 0.65],
+        bsm_bytes: 300,
+        cpm_header_bytes: 121,
+        cpm_object_bytes: 35,
+        cpm_sensor_info_bytes: 35,
+    };
+}
+
+impl Default for ObuConfig {
+    fn default() -> Self {
+        Self::PAPER
+    }
+}

@@ -1,0 +1,1 @@
+//! crc (being written).

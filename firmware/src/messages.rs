@@ -1,0 +1,141 @@
+//! V2X messages: the Basic Safety Message, the Cooperative Perception Message and what it carries.
+//!
+//! Frames: the *world frame* has x east, y north, metres, and headings in radians
+//! counter-clockwise from +x. The *vehicle frame* of a station has x ahead, y to its left.
+//! A perceived object is given in the vehicle frame of whoever perceived it, as the ETSI CPM
+//! gives objects relative to the sending station.
+
+use heapless::Vec;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{ObuConfig, MAX_OBJECTS};
+
+/// A station (vehicle) identifier, as in the ETSI `StationID`.
+pub type StationId = u32;
+
+/// The class of a road user or obstacle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ObjectClass {
+    /// A passenger car (connected or not).
+    Car,
+    /// A bus.
+    Bus,
+    /// A truck.
+    Truck,
+    /// A bicycle with its rider.
+    Bicycle,
+    /// A pedestrian.
+    Pedestrian,
+    /// A static obstacle: tree, pole, traffic sign, bus stop.
+    StaticObstacle,
+}
+
+/// Position and heading in the world frame.
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose {
+    /// East, metres.
+    pub x: f32,
+    /// North, metres.
+    pub y: f32,
+    /// Radians counter-clockwise from east.
+    pub heading: f32,
+}
+
+impl Pose {
+    /// The world-frame point of a point given in this pose's vehicle frame.
+    pub fn to_world(&self, ahead: f32, left: f32) -> (f32, f32) {
+        let (s, c) = sin_cos(self.heading);
+        (self.x + c * ahead - s * left, self.y + s * ahead + c * left)
+    }
+
+    /// The vehicle-frame point (ahead, left) of a world-frame point.
+    pub fn to_local(&self, x: f32, y: f32) -> (f32, f32) {
+        let (s, c) = sin_cos(self.heading);
+        let (dx, dy) = (x - self.x, y - self.y);
+        (c * dx + s * dy, -s * dx + c * dy)
+    }
+}
+
+/// `(sin, cos)` through micromath, so host and target compute the same bits.
+pub fn sin_cos(angle: f32) -> (f32, f32) {
+    use micromath::F32Ext;
+    (angle.sin(), angle.cos())
+}
+
+/// Basic Safety Message: a connected vehicle's own state, broadcast at 10 Hz.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Bsm {
+    /// Sender.
+    pub station: StationId,
+    /// Tick (100 ms) at which it was generated.
+    pub tick: u32,
+    /// Sender's pose in the world frame.
+    pub pose: Pose,
+    /// Speed, m/s.
+    pub speed: f32,
+    /// Longitudinal acceleration, m/s².
+    pub acceleration: f32,
+}
+
+/// One object in a CPM or in the local detection list, relative to the observer.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PerceivedObject {
+    /// The observer's track identifier (ETSI `objectID`), stable while the object is tracked.
+    pub id: u16,
+    /// Class of the object.
+    pub class: ObjectClass,
+    /// Metres ahead of the observer (its vehicle frame).
+    pub ahead: f32,
+    /// Metres to the observer's left.
+    pub left: f32,
+    /// Heading relative to the observer's heading, radians.
+    pub heading: f32,
+    /// Speed over ground, m/s.
+    pub speed: f32,
+    /// Extent along its heading, metres.
+    pub length: f32,
+    /// Extent across its heading, metres.
+    pub width: f32,
+    /// Detection confidence, percent (0–100).
+    pub confidence: u8,
+}
+
+impl PerceivedObject {
+    /// The four corners of the object's outline in the observer's vehicle frame, counter-clockwise.
+    pub fn corners(&self) -> [(f32, f32); 4] {
+        let (s, c) = sin_cos(self.heading);
+        let (hl, hw) = (self.length * 0.5, self.width * 0.5);
+        let corner = |a: f32, b: f32| (self.ahead + c * a - s * b, self.left + s * a + c * b);
+        [corner(hl, hw), corner(-hl, hw), corner(-hl, -hw), corner(hl, -hw)]
+    }
+}
+
+/// The bounded list of perceived objects a CPM (or a sensor frame) carries.
+pub type ObjectList = Vec<PerceivedObject, MAX_OBJECTS>;
+
+/// Cooperative Perception Message: the sender's state and the objects its own sensors perceive.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cpm {
+    /// Sender.
+    pub station: StationId,
+    /// Tick (100 ms) at which it was generated.
+    pub tick: u32,
+    /// Sender's pose in the world frame (the CPM's station data container).
+    pub pose: Pose,
+    /// Sender's speed, m/s.
+    pub speed: f32,
+    /// Whether the sensor-information container is included (once a second).
+    pub sensor_info: bool,
+    /// Perceived objects, relative to the sender.
+    pub objects: ObjectList,
+}
+
+impl Cpm {
+    /// Size on air, bytes: header + per object (+ sensor information), `DESIGN.md` §1.
+    pub fn size_bytes(&self, config: &ObuConfig) -> u32 {
+        let objects = self.objects.len() as u32;
+        config.cpm_header_bytes
+            + objects * config.cpm_object_bytes
+            + if self.sensor_info { config.cpm_sensor_info_bytes } else { 0 }
+    }
+}

@@ -1,0 +1,1 @@
+//! The OBU as a device.

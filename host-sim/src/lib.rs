@@ -1,0 +1,1 @@
+//! The CIVS host platform.

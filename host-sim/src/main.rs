@@ -1,0 +1,2 @@
+//! `civs` command.
+fn main() {}
