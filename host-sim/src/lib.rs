@@ -1,1 +1,2 @@
 //! The CIVS host platform.
+pub mod world;
