@@ -58,8 +58,9 @@ impl Pose {
 
 /// `(sin, cos)` through micromath, so host and target compute the same bits.
 pub fn sin_cos(angle: f32) -> (f32, f32) {
-    use micromath::F32Ext;
-    (angle.sin(), angle.cos())
+    // Called through the trait explicitly: on the host `f32::sin` (libm) would win method
+    // resolution and give different bits from the target.
+    (micromath::F32Ext::sin(angle), micromath::F32Ext::cos(angle))
 }
 
 /// Basic Safety Message: a connected vehicle's own state, broadcast at 10 Hz.
