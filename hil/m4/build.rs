@@ -1,0 +1,12 @@
+//! Puts `memory.x` on the linker search path for cortex-m-rt's `link.x`.
+
+use std::{env, fs, path::PathBuf};
+
+fn main() {
+    let out = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR for build scripts"));
+    fs::write(out.join("memory.x"), include_bytes!("memory.x"))
+        .unwrap_or_else(|e| panic!("cannot write {}: {e}", out.join("memory.x").display()));
+    println!("cargo:rustc-link-search={}", out.display());
+    println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-changed=build.rs");
+}
