@@ -1,1 +1,0 @@
-//! projection (being written).

@@ -1,0 +1,117 @@
+//! The circular projection (paper §III, Fig. 2, Table I): the field of view split into 5 × 3
+//! cells, each given one of the 13 categories of Table I.
+//!
+//! # Geometry
+//! The field of view is the half-plane ahead of the ego (`fov_half_angle_rad` = π/2 either side
+//! of the heading), cut into [`SLICES`] angular slices of 36° and [`RINGS`] range rings of
+//! `ring_width_m` = 25 m out to 75 m. Slice 0 is the rightmost, starting at heading − 90° and
+//! counting counter-clockwise; cell = `ring * SLICES + slice`. A point belongs to slice `j` when
+//! its bearing lies in `[−90° + 36°·j, −90° + 36°·(j+1))` (bearing +90° itself belongs to slice 4)
+//! and to ring `k` when its range lies in `[25·k, 25·(k+1))` m. Points outside, and points with a
+//! non-finite coordinate, are ignored. The ego's own position has bearing 0 (slice 2, ring 0).
+//! Bearings use micromath's `atan2` (error ≤ 0.003 rad), so points within 0.2° of a slice edge may
+//! fall either side — identically on host and target.
+//!
+//! # Cell state, per tick
+//! - **Occupied**: the centre of a local detection lies in the cell (any number of them).
+//! - **Occluded**: not Occupied, and the union of the angular shadows of the detections whose
+//!   nearest corner is nearer than the cell's mid-radius (37.5 m for ring 1) covers at least
+//!   `occlusion_min_share` (default ½) of the cell's 36°. A detection's shadow is the interval
+//!   between its extreme corner bearings (measured from its centre's bearing, so outlines behind
+//!   the ego that straddle ±180° shadow only the narrow interval around 180°). An outline that
+//!   contains or touches the ego, or is centred on it, shadows all bearings from range 0. Only
+//!   the first [`MAX_OBJECTS`](crate::config::MAX_OBJECTS) detections with finite outlines cast
+//!   shadows; detections whose centre lies outside the view still do. A cell with no shadow at
+//!   all is never Occluded, whatever the share.
+//! - **Empty**: neither.
+//! - **BSM flag**: a received BSM's or CPM's sender position lies in the cell (a CPM carries the
+//!   sender's station data, so its sender counts as a BSM sender).
+//! - **CPM flag**: a received CPM's sender position lies in the cell.
+//! - **CPM-object flag**: an object reported in a received CPM lies in the cell (its position,
+//!   given in the sender's frame, is taken to the world frame by the sender's pose, then to the
+//!   ego frame).
+//!
+//! Messages from the ego's own station id are ignored (a station does not hear itself).
+//! [`CellState::category`] turns the state into a Table I category.
+
+mod category;
+mod occlusion;
+mod sector;
+
+pub use category::{Category, CellState, Local};
+
+use crate::config::{ObuConfig, CELLS, RINGS, SLICES};
+use crate::messages::{Bsm, Cpm, PerceivedObject};
+
+use occlusion::{covered_width, shadows_of};
+use sector::Sector;
+
+/// The state of every cell this tick (see the module docs for the rules).
+pub fn project_states(
+    config: &ObuConfig,
+    ego: &Bsm,
+    detections: &[PerceivedObject],
+    bsms: &[Bsm],
+    cpms: &[Cpm],
+) -> [CellState; CELLS] {
+    let sector = Sector::new(config);
+    let mut cells = [CellState::default(); CELLS];
+    let mut mark = |cell: Option<usize>, set: &dyn Fn(&mut CellState)| {
+        if let Some(state) = cell.and_then(|c| cells.get_mut(c)) {
+            set(state);
+        }
+    };
+    let ego_cell_of_world = |x: f32, y: f32| {
+        let (ahead, left) = ego.pose.to_local(x, y);
+        sector.cell_of(ahead, left)
+    };
+
+    for d in detections {
+        mark(sector.cell_of(d.ahead, d.left), &|s| {
+            s.local = Local::Occupied
+        });
+    }
+    for b in bsms.iter().filter(|b| b.station != ego.station) {
+        mark(ego_cell_of_world(b.pose.x, b.pose.y), &|s| s.bsm = true);
+    }
+    for c in cpms.iter().filter(|c| c.station != ego.station) {
+        mark(ego_cell_of_world(c.pose.x, c.pose.y), &|s| {
+            s.bsm = true;
+            s.cpm = true;
+        });
+        for o in &c.objects {
+            let (x, y) = c.pose.to_world(o.ahead, o.left);
+            mark(ego_cell_of_world(x, y), &|s| s.cpm_object = true);
+        }
+    }
+
+    let shadows = shadows_of(detections);
+    for ring in 0..RINGS {
+        let mid_sq = sector.mid_radius_sq(ring);
+        for slice in 0..SLICES {
+            let Some(state) = cells.get_mut(ring * SLICES + slice) else {
+                continue;
+            };
+            if state.local == Local::Occupied {
+                continue;
+            }
+            let (a, b) = sector.slice_bounds(slice);
+            let covered = covered_width(&shadows, a, b, mid_sq);
+            if covered > 0.0 && covered >= config.occlusion_min_share * (b - a) {
+                state.local = Local::Occluded;
+            }
+        }
+    }
+    cells
+}
+
+/// The Table I category of every cell this tick.
+pub fn project(
+    config: &ObuConfig,
+    ego: &Bsm,
+    detections: &[PerceivedObject],
+    bsms: &[Bsm],
+    cpms: &[Cpm],
+) -> [Category; CELLS] {
+    project_states(config, ego, detections, bsms, cpms).map(|s| s.category())
+}
