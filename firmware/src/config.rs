@@ -22,6 +22,24 @@ pub const INPUT_LEN: usize = PLANES * WINDOW * CELLS;
 /// Most objects one CPM carries (and most local detections handed in per tick).
 pub const MAX_OBJECTS: usize = 64;
 
+/// Ticks between two CPMs carrying the sensor-information container (once a second at 10 Hz:
+/// ticks 0, 10, 20, …).
+pub const SENSOR_INFO_PERIOD_TICKS: u32 = 10;
+
+/// Largest postcard payload of one wire frame, bytes (a sensor frame or CPM with
+/// [`MAX_OBJECTS`] objects needs at most about 2 KB; see `firmware/src/wire/FORMAT.md`).
+pub const MAX_PAYLOAD: usize = 2304;
+/// Bytes of frame header (magic, version, u16 length) before the payload.
+pub const FRAME_HEADER: usize = 4;
+/// Bytes of the CRC-32 after the payload.
+pub const FRAME_TRAILER: usize = 4;
+/// Largest wire frame, bytes: header + payload + CRC-32.
+pub const MAX_FRAME: usize = FRAME_HEADER + MAX_PAYLOAD + FRAME_TRAILER;
+/// Most BSMs one tick's inputs hold when assembled from the wire.
+pub const MAX_RECEIVED_BSMS: usize = 256;
+/// Most CPMs one tick's inputs hold when assembled from the wire.
+pub const MAX_RECEIVED_CPMS: usize = 64;
+
 /// Run-time parameters of the OBU, with the paper's defaults.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ObuConfig {
