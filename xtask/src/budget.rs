@@ -62,20 +62,37 @@ pub fn check(budget: &Budget, measured: &Measured, path: &Path) -> Result<()> {
 mod tests {
     use super::*;
 
-    const BUDGET: Budget = Budget { flash_bytes: 1000, ram_bytes: 200, stack_bytes: 300 };
+    const BUDGET: Budget = Budget {
+        flash_bytes: 1000,
+        ram_bytes: 200,
+        stack_bytes: 300,
+    };
 
     #[test]
     fn within_and_at_the_bounds_passes() {
-        let at = Measured { flash: 1000, ram: 200, stack: 300 };
+        let at = Measured {
+            flash: 1000,
+            ram: 200,
+            stack: 300,
+        };
         assert!(check(&BUDGET, &at, Path::new("b.toml")).is_ok());
     }
 
     #[test]
     fn each_excess_is_named() {
-        let over = Measured { flash: 1001, ram: 200, stack: 301 };
-        let err = check(&BUDGET, &over, Path::new("b.toml")).unwrap_err().to_string();
+        let over = Measured {
+            flash: 1001,
+            ram: 200,
+            stack: 301,
+        };
+        let err = check(&BUDGET, &over, Path::new("b.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("flash 1001 B > budget 1000 B"), "{err}");
-        assert!(err.contains("stack high-water 301 B > budget 300 B"), "{err}");
+        assert!(
+            err.contains("stack high-water 301 B > budget 300 B"),
+            "{err}"
+        );
         assert!(!err.contains("static RAM"), "{err}");
     }
 
@@ -83,7 +100,17 @@ mod tests {
     fn parses_the_committed_format_and_refuses_unknown_keys() {
         let ok: Budget =
             toml::from_str("flash_bytes = 1\nram_bytes = 2\nstack_bytes = 3\n").unwrap();
-        assert_eq!(ok, Budget { flash_bytes: 1, ram_bytes: 2, stack_bytes: 3 });
-        assert!(toml::from_str::<Budget>("flash_bytes = 1\nram_bytes = 2\nstack_bytes = 3\nx = 4\n").is_err());
+        assert_eq!(
+            ok,
+            Budget {
+                flash_bytes: 1,
+                ram_bytes: 2,
+                stack_bytes: 3
+            }
+        );
+        assert!(toml::from_str::<Budget>(
+            "flash_bytes = 1\nram_bytes = 2\nstack_bytes = 3\nx = 4\n"
+        )
+        .is_err());
     }
 }

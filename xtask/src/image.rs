@@ -19,11 +19,21 @@ pub fn build(root: &Path, tools: &CrossTools, assets: &Path, target_dir: &Path) 
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let status = Command::new(&cargo)
         .current_dir(root.join("hil/m4"))
-        .args(["build", "--release", "--locked", "--target", TARGET, "--manifest-path"])
+        .args([
+            "build",
+            "--release",
+            "--locked",
+            "--target",
+            TARGET,
+            "--manifest-path",
+        ])
         .arg(&manifest)
         .arg("--target-dir")
         .arg(target_dir)
-        .args(["-Zbuild-std=core,compiler_builtins", "-Zbuild-std-features=compiler-builtins-mem"])
+        .args([
+            "-Zbuild-std=core,compiler_builtins",
+            "-Zbuild-std-features=compiler-builtins-mem",
+        ])
         .env("RUSTC", &tools.rustc)
         .env("RUSTC_BOOTSTRAP", "1")
         .env("CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER", &tools.linker)
@@ -35,7 +45,10 @@ pub fn build(root: &Path, tools: &CrossTools, assets: &Path, target_dir: &Path) 
         .status()
         .with_context(|| format!("cannot run {cargo:?} to build {}", manifest.display()))?;
     if !status.success() {
-        bail!("building the Cortex-M4F image ({}) failed: {status}", manifest.display());
+        bail!(
+            "building the Cortex-M4F image ({}) failed: {status}",
+            manifest.display()
+        );
     }
     let elf = target_dir.join(TARGET).join("release/civs-m4");
     if !elf.is_file() {

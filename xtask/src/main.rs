@@ -58,6 +58,9 @@ fn qemu_cmd(root: &Path) -> anyhow::Result<()> {
     print!("{}", run.stdout);
     eprint!("{}", run.stderr);
     let footprint = elf_size::footprint(&elf)?;
-    println!("flash {} B, static RAM {} B", footprint.flash, footprint.ram);
+    println!(
+        "flash {} B, static RAM {} B",
+        footprint.flash, footprint.ram
+    );
     Ok(())
 }

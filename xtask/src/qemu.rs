@@ -34,8 +34,14 @@ pub fn run(qemu: &Path, elf: &Path, timeout: Duration) -> Result<Run> {
         .spawn()
         .with_context(|| format!("cannot start {}", qemu.display()))?;
     // Drain both pipes on threads so a chatty image cannot block on a full pipe.
-    let mut stdout_pipe = child.stdout.take().context("QEMU stdout was not captured")?;
-    let mut stderr_pipe = child.stderr.take().context("QEMU stderr was not captured")?;
+    let mut stdout_pipe = child
+        .stdout
+        .take()
+        .context("QEMU stdout was not captured")?;
+    let mut stderr_pipe = child
+        .stderr
+        .take()
+        .context("QEMU stderr was not captured")?;
     let out_thread = std::thread::spawn(move || {
         let mut s = String::new();
         stdout_pipe.read_to_string(&mut s).map(|_| s)
@@ -52,7 +58,10 @@ pub fn run(qemu: &Path, elf: &Path, timeout: Duration) -> Result<Run> {
         if Instant::now() >= deadline {
             child.kill().context("cannot kill QEMU after its timeout")?;
             child.wait().context("cannot reap QEMU after killing it")?;
-            bail!("QEMU ran {} longer than its timeout of {timeout:?}; killed", elf.display());
+            bail!(
+                "QEMU ran {} longer than its timeout of {timeout:?}; killed",
+                elf.display()
+            );
         }
         std::thread::sleep(Duration::from_millis(20));
     };

@@ -15,25 +15,50 @@ struct Step {
 /// and the command fails naming each step that failed.
 pub fn run(root: &Path) -> Result<()> {
     let tests = if crate::tools::on_path("cargo-nextest", "cargo-nextest").is_ok() {
-        Step { name: "workspace tests (nextest)", args: vec!["nextest", "run", "--workspace"] }
+        Step {
+            name: "workspace tests (nextest)",
+            args: vec!["nextest", "run", "--workspace"],
+        }
     } else {
-        Step { name: "workspace tests", args: vec!["test", "--workspace"] }
+        Step {
+            name: "workspace tests",
+            args: vec!["test", "--workspace"],
+        }
     };
     let steps = [
-        Step { name: "cargo fmt --check", args: vec!["fmt", "--all", "--", "--check"] },
+        Step {
+            name: "cargo fmt --check",
+            args: vec!["fmt", "--all", "--", "--check"],
+        },
         Step {
             name: "clippy -D warnings",
-            args: vec!["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"],
+            args: vec![
+                "clippy",
+                "--workspace",
+                "--all-targets",
+                "--",
+                "-D",
+                "warnings",
+            ],
         },
         tests,
-        Step { name: "doc tests", args: vec!["test", "--workspace", "--doc"] },
-        Step { name: "cargo xtask qemu", args: vec!["xtask", "qemu"] },
+        Step {
+            name: "doc tests",
+            args: vec!["test", "--workspace", "--doc"],
+        },
+        Step {
+            name: "cargo xtask qemu",
+            args: vec!["xtask", "qemu"],
+        },
     ];
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let mut failed = Vec::new();
     for step in &steps {
         println!("xtask test: {} ...", step.name);
-        let status = Command::new(&cargo).current_dir(root).args(&step.args).status();
+        let status = Command::new(&cargo)
+            .current_dir(root)
+            .args(&step.args)
+            .status();
         match status {
             Ok(status) if status.success() => println!("xtask test: {} passed", step.name),
             Ok(status) => {
@@ -47,7 +72,12 @@ pub fn run(root: &Path) -> Result<()> {
         }
     }
     if !failed.is_empty() {
-        bail!("{} of {} steps failed: {}", failed.len(), steps.len(), failed.join(", "));
+        bail!(
+            "{} of {} steps failed: {}",
+            failed.len(),
+            steps.len(),
+            failed.join(", ")
+        );
     }
     println!("xtask test: all {} steps passed", steps.len());
     Ok(())

@@ -93,14 +93,22 @@ mod tests {
 
     #[test]
     fn minor_version_of_rustc_web() {
-        assert_eq!(parse_minor("rustc 1.96.0 (ac68faa20 2026-05-25) (built from a source tarball)"), Some(96));
+        assert_eq!(
+            parse_minor("rustc 1.96.0 (ac68faa20 2026-05-25) (built from a source tarball)"),
+            Some(96)
+        );
         assert_eq!(parse_minor("rustc 1.63.0"), Some(63));
         assert_eq!(parse_minor("garbage"), None);
     }
 
     #[test]
     fn missing_tool_names_its_package() {
-        let err = on_path("no-such-tool-civs", "some-package").unwrap_err().to_string();
-        assert!(err.contains("some-package") && err.contains("apt-get install"), "{err}");
+        let err = on_path("no-such-tool-civs", "some-package")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("some-package") && err.contains("apt-get install"),
+            "{err}"
+        );
     }
 }
