@@ -96,7 +96,11 @@ pub fn received_bits(config: &ObuConfig, ego: StationId, bsms: &[Bsm], cpms: &[C
 /// overflow for absurd configured sizes).
 fn cpm_bytes(config: &ObuConfig, cpm: &Cpm) -> u64 {
     let objects = cpm.objects.len() as u64;
-    let sensor = if cpm.sensor_info { u64::from(config.cpm_sensor_info_bytes) } else { 0 };
+    let sensor = if cpm.sensor_info {
+        u64::from(config.cpm_sensor_info_bytes)
+    } else {
+        0
+    };
     u64::from(config.cpm_header_bytes)
         .saturating_add(objects.saturating_mul(config.cpm_object_bytes.into()))
         .saturating_add(sensor)
@@ -117,7 +121,11 @@ pub fn channel_share(config: &ObuConfig, bits: u64) -> f32 {
 
 /// The level of a channel share: 1 + the number of thresholds it reaches.
 pub fn level_of_share(config: &ObuConfig, share: f32) -> NetworkLoad {
-    let reached = config.psi_thresholds.iter().filter(|&&t| share >= t).count() as u8;
+    let reached = config
+        .psi_thresholds
+        .iter()
+        .filter(|&&t| share >= t)
+        .count() as u8;
     NetworkLoad(MIN_LEVEL + reached.min(MAX_LEVEL - MIN_LEVEL))
 }
 

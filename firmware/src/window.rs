@@ -19,6 +19,8 @@
 //! - `tick ≤ last` (time went backwards or repeated: a new scenario, or a host restart): the
 //!   history belongs to another timeline, so the window is cleared and the row starts it afresh.
 
+use serde::{Deserialize, Serialize};
+
 use crate::config::{CATEGORIES, CELLS, INPUT_LEN, WINDOW};
 use crate::congestion::NetworkLoad;
 use crate::projection::Category;
@@ -33,7 +35,7 @@ pub struct Row {
 }
 
 /// What [`StateWindow::push`] did with the tick number.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Continuity {
     /// The first row, or the tick right after the last one.
     Contiguous,
@@ -57,7 +59,11 @@ pub struct StateWindow {
 impl StateWindow {
     /// An empty window: every row missing.
     pub const fn new() -> Self {
-        StateWindow { rows: [None; WINDOW], oldest: 0, last_tick: None }
+        StateWindow {
+            rows: [None; WINDOW],
+            oldest: 0,
+            last_tick: None,
+        }
     }
 
     /// Forget all history.
@@ -104,7 +110,9 @@ impl StateWindow {
 
     /// Row `t` of the tensor, `t = 0` the oldest; `None` when missing.
     pub fn row(&self, t: usize) -> Option<&Row> {
-        self.rows.get((self.oldest + t) % WINDOW).and_then(Option::as_ref)
+        self.rows
+            .get((self.oldest + t) % WINDOW)
+            .and_then(Option::as_ref)
     }
 
     /// Write the network input tensor (every element is overwritten).
