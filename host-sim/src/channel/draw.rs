@@ -1,0 +1,59 @@
+//! Counter-based random draws: each reception's uniform number is a hash of who, when and what,
+//! so it does not depend on the order receptions are computed in, nor on threads.
+
+use super::MessageKind;
+
+/// SplitMix64's finaliser (Steele, Lea & Flood 2014): a bijective 64-bit mix whose outputs pass
+/// BigCrush when fed a counter.
+#[inline]
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The uniform draw in `[0, 1)` of the reception of `kind` from `sender` at `receiver` in `tick`
+/// of the run seeded `seed`.
+#[inline]
+pub fn reception_uniform(
+    seed: u64,
+    tick: u32,
+    sender: u32,
+    receiver: u32,
+    kind: MessageKind,
+) -> f64 {
+    let kind = match kind {
+        MessageKind::Bsm => 1u64,
+        MessageKind::Cpm => 2u64,
+    };
+    let a = mix(seed ^ 0xc1a5_5eed_0000_0000);
+    let b = mix(a ^ (((tick as u64) << 8) | kind));
+    let c = mix(b ^ (((sender as u64) << 32) | receiver as u64));
+    // The top 53 bits as a double in [0, 1).
+    (c >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_are_uniform_and_depend_on_every_input() {
+        // 10 bins of 100 000 draws: each bin expects 10 000 ± 95 (binomial σ); allow 5 σ.
+        let mut bins = [0u32; 10];
+        for r in 0..100_000u32 {
+            let u = reception_uniform(1, 7, 3, r, MessageKind::Cpm);
+            assert!((0.0..1.0).contains(&u));
+            bins[(u * 10.0) as usize] += 1;
+        }
+        for (b, &n) in bins.iter().enumerate() {
+            assert!((9_525..=10_475).contains(&n), "bin {b}: {n}");
+        }
+        let base = reception_uniform(1, 7, 3, 4, MessageKind::Cpm);
+        assert_ne!(base, reception_uniform(2, 7, 3, 4, MessageKind::Cpm));
+        assert_ne!(base, reception_uniform(1, 8, 3, 4, MessageKind::Cpm));
+        assert_ne!(base, reception_uniform(1, 7, 4, 3, MessageKind::Cpm));
+        assert_ne!(base, reception_uniform(1, 7, 3, 4, MessageKind::Bsm));
+        assert_eq!(base, reception_uniform(1, 7, 3, 4, MessageKind::Cpm));
+    }
+}

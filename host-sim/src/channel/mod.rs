@@ -1,0 +1,299 @@
+//! The paper's V2X channel (`DESIGN.md` §1): BSMs and CPMs at 10 Hz, received by the connected
+//! vehicles within the communication range, each reception an independent Bernoulli draw with
+//!
+//! `p = exp(−λ·s / (γ·τ))`                                                    (paper, Eq. 1)
+//!
+//! * `λ` — the number of distinct stations transmitting anything this tick within the interference
+//!   distance of the receiver (the receiver itself not counted: it does not interfere with itself);
+//! * `s` — the mean CPM size over all CPMs sent this tick, bits; in a tick without any CPM, the
+//!   mean size of all messages sent (the BSMs), so BSM-only traffic still loads the channel; 0 in
+//!   a silent tick;
+//! * `γ` — channel capacity, bits/s; `τ` — the tick, s.
+//!
+//! The term `λ·s/(γ·τ)` is the receiver's *channel load*; a BSM and a CPM arriving at the same
+//! receiver in the same tick see the same `p` but are drawn independently. Draws are counter-based
+//! ([`draw::reception_uniform`]): a hash of (run seed, tick, sender, receiver, message kind), so
+//! outcomes do not depend on the order of transmissions or receivers, nor on threads. Range queries
+//! use a uniform grid; deliveries are computed in parallel and returned in a fixed order.
+
+pub mod draw;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::sensors::grid::UniformGrid;
+use crate::world::Point;
+
+/// Parameters of the channel, with the paper's values as defaults.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ChannelConfig {
+    /// Communication range: receivers within this distance of the sender (inclusive), metres.
+    pub range_m: f32,
+    /// Interference distance: transmitters within this distance of a receiver count in λ, metres.
+    pub interference_m: f32,
+    /// Channel capacity γ, bits per second (paper: 6 Mbit/s).
+    pub gamma_bps: f32,
+    /// Tick τ, seconds (paper: 100 ms).
+    pub tau_s: f32,
+}
+
+impl Default for ChannelConfig {
+    fn default() -> Self {
+        ChannelConfig {
+            range_m: 300.0,
+            interference_m: 500.0,
+            gamma_bps: 6.0e6,
+            tau_s: 0.1,
+        }
+    }
+}
+
+/// Why a [`ChannelConfig`] cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ChannelConfigError {
+    /// A parameter is outside its allowed range.
+    #[error("channel.{key} = {value} is invalid: allowed {allowed}")]
+    InvalidParameter {
+        /// The key (`range_m`, `interference_m`, `gamma_bps`, `tau_s`).
+        key: &'static str,
+        /// The value given.
+        value: f32,
+        /// The allowed values.
+        allowed: &'static str,
+    },
+}
+
+impl ChannelConfig {
+    /// Checks every parameter; the error names the first bad key.
+    pub fn validate(&self) -> Result<(), ChannelConfigError> {
+        let fields = [
+            ("range_m", self.range_m),
+            ("interference_m", self.interference_m),
+            ("gamma_bps", self.gamma_bps),
+            ("tau_s", self.tau_s),
+        ];
+        for (key, value) in fields {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ChannelConfigError::InvalidParameter {
+                    key,
+                    value,
+                    allowed: "finite and > 0",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The two message types on the channel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum MessageKind {
+    /// Basic Safety Message.
+    Bsm,
+    /// Cooperative Perception Message.
+    Cpm,
+}
+
+/// One message broadcast in the current tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transmission {
+    /// Sender's station id. All transmissions of one sender in a tick should share one position;
+    /// for λ the sender counts once, at the position of its first transmission in the slice.
+    pub sender: u32,
+    /// Sender's position, world frame, metres.
+    pub position: Point,
+    /// What it is.
+    pub kind: MessageKind,
+    /// Size on air, bits.
+    pub bits: u32,
+}
+
+/// A potential receiver: a connected vehicle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Station {
+    /// Station id.
+    pub id: u32,
+    /// Position, world frame, metres.
+    pub position: Point,
+}
+
+/// One (transmission, receiver in range) pair and its outcome.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Delivery {
+    /// Index of the transmission in the slice given to [`Channel::tick`].
+    pub tx_index: usize,
+    /// Receiver's station id.
+    pub receiver: u32,
+    /// Sender–receiver distance, metres.
+    pub distance_m: f32,
+    /// Whether it was received.
+    pub delivered: bool,
+}
+
+/// The channel as one receiver sees it in this tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReceiverLoad {
+    /// Station id.
+    pub receiver: u32,
+    /// λ: distinct transmitters within the interference distance, the receiver excluded.
+    pub transmitters: u32,
+    /// The channel load `λ·s/(γ·τ)`.
+    pub load: f64,
+    /// `p = exp(−load)`, the reception probability of any message at this receiver this tick.
+    pub reception_probability: f64,
+}
+
+/// Everything the channel did in one tick.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TickOutcome {
+    /// Every (transmission, receiver within range) pair, ordered by transmission index, then by
+    /// the receiver's position in the stations slice.
+    pub deliveries: Vec<Delivery>,
+    /// Per station, in the order of the stations slice.
+    pub loads: Vec<ReceiverLoad>,
+    /// `s`, bits: the mean CPM size this tick (or the mean message size without CPMs; 0 if silent).
+    pub mean_message_bits: f64,
+    /// Mean of [`ReceiverLoad::load`] over the stations (0 without stations).
+    pub mean_load: f64,
+}
+
+/// Grid cell side for station queries, metres.
+const GRID_CELL_M: f32 = 100.0;
+
+/// Eq. 1: the reception probability with `transmitters` (λ) within the interference distance and a
+/// mean message size of `mean_bits` (s).
+pub fn reception_probability(transmitters: u32, mean_bits: f64, cfg: &ChannelConfig) -> f64 {
+    (-load_term(transmitters, mean_bits, cfg)).exp()
+}
+
+/// The channel load `λ·s/(γ·τ)`.
+pub fn load_term(transmitters: u32, mean_bits: f64, cfg: &ChannelConfig) -> f64 {
+    transmitters as f64 * mean_bits / (cfg.gamma_bps as f64 * cfg.tau_s as f64)
+}
+
+/// `s` of Eq. 1 for this tick's transmissions, bits.
+pub fn mean_message_bits(transmissions: &[Transmission]) -> f64 {
+    let mean = |kind: Option<MessageKind>| {
+        let (n, sum) = transmissions
+            .iter()
+            .filter(|t| kind.is_none_or(|k| t.kind == k))
+            .fold((0u64, 0u64), |(n, s), t| (n + 1, s + t.bits as u64));
+        (n > 0).then(|| sum as f64 / n as f64)
+    };
+    mean(Some(MessageKind::Cpm))
+        .or_else(|| mean(None))
+        .unwrap_or(0.0)
+}
+
+fn distance(a: Point, b: Point) -> f64 {
+    let (dx, dy) = (a.0 as f64 - b.0 as f64, a.1 as f64 - b.1 as f64);
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// The channel of one run: its parameters and seed.
+#[derive(Clone, Debug)]
+pub struct Channel {
+    cfg: ChannelConfig,
+    seed: u64,
+}
+
+impl Channel {
+    /// A channel with validated parameters, drawing from the run's `seed`.
+    pub fn new(cfg: ChannelConfig, seed: u64) -> Result<Self, ChannelConfigError> {
+        cfg.validate()?;
+        Ok(Channel { cfg, seed })
+    }
+
+    /// The parameters.
+    pub fn config(&self) -> &ChannelConfig {
+        &self.cfg
+    }
+
+    /// Delivers the transmissions of tick `tick` to the `stations` (all connected vehicles; a
+    /// sender never receives its own message).
+    pub fn tick(
+        &self,
+        tick: u32,
+        transmissions: &[Transmission],
+        stations: &[Station],
+    ) -> TickOutcome {
+        let cfg = &self.cfg;
+        let s = mean_message_bits(transmissions);
+
+        // λ per station: distinct senders within the interference distance.
+        let mut senders: Vec<(u32, Point)> = Vec::new();
+        let mut seen = std::collections::HashSet::new();
+        for t in transmissions {
+            if seen.insert(t.sender) {
+                senders.push((t.sender, t.position));
+            }
+        }
+        let sender_points: Vec<Point> = senders.iter().map(|s| s.1).collect();
+        let sender_grid = UniformGrid::from_points(GRID_CELL_M, &sender_points);
+        let interference = cfg.interference_m as f64;
+        let loads: Vec<ReceiverLoad> = stations
+            .par_iter()
+            .map(|st| {
+                let mut near = Vec::new();
+                sender_grid.query_radius(st.position, cfg.interference_m, &mut near);
+                let transmitters = near
+                    .iter()
+                    .map(|&i| senders[i as usize])
+                    .filter(|&(id, p)| id != st.id && distance(p, st.position) <= interference)
+                    .count() as u32;
+                let load = load_term(transmitters, s, cfg);
+                ReceiverLoad {
+                    receiver: st.id,
+                    transmitters,
+                    load,
+                    reception_probability: (-load).exp(),
+                }
+            })
+            .collect();
+
+        // Deliveries: every station within range of every transmission.
+        let station_points: Vec<Point> = stations.iter().map(|s| s.position).collect();
+        let station_grid = UniformGrid::from_points(GRID_CELL_M, &station_points);
+        let range = cfg.range_m as f64;
+        let deliveries: Vec<Delivery> = transmissions
+            .par_iter()
+            .enumerate()
+            .fold(Vec::new, |mut out, (tx_index, t)| {
+                let mut near = Vec::new();
+                station_grid.query_radius(t.position, cfg.range_m, &mut near);
+                near.sort_unstable();
+                for i in near {
+                    let st = stations[i as usize];
+                    let d = distance(t.position, st.position);
+                    if st.id == t.sender || d > range {
+                        continue;
+                    }
+                    let p = loads[i as usize].reception_probability;
+                    let u = draw::reception_uniform(self.seed, tick, t.sender, st.id, t.kind);
+                    out.push(Delivery {
+                        tx_index,
+                        receiver: st.id,
+                        distance_m: d as f32,
+                        delivered: u < p,
+                    });
+                }
+                out
+            })
+            .reduce(Vec::new, |mut a, mut b| {
+                a.append(&mut b);
+                a
+            });
+        let mean_load = if loads.is_empty() {
+            0.0
+        } else {
+            loads.iter().map(|l| l.load).sum::<f64>() / loads.len() as f64
+        };
+        TickOutcome {
+            deliveries,
+            loads,
+            mean_message_bits: s,
+            mean_load,
+        }
+    }
+}

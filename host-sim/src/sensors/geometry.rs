@@ -1,0 +1,181 @@
+//! Plane geometry of line of sight: segment–outline intersection and cheap angles.
+
+use crate::world::Point;
+
+/// `a × b`, the z component of the cross product.
+#[inline]
+fn cross(a: Point, b: Point) -> f32 {
+    a.0 * b.1 - a.1 * b.0
+}
+
+#[inline]
+fn sub(a: Point, b: Point) -> Point {
+    (a.0 - b.0, a.1 - b.1)
+}
+
+/// Whether the closed segments `p–q` and `a–b` share a point (touching counts: a line of sight
+/// that grazes an outline's corner is blocked).
+#[inline]
+pub fn segments_intersect(p: Point, q: Point, a: Point, b: Point) -> bool {
+    let d = sub(q, p);
+    let e = sub(b, a);
+    let o1 = cross(d, sub(a, p));
+    let o2 = cross(d, sub(b, p));
+    if (o1 > 0.0 && o2 > 0.0) || (o1 < 0.0 && o2 < 0.0) {
+        return false;
+    }
+    let o3 = cross(e, sub(p, a));
+    let o4 = cross(e, sub(q, a));
+    if (o3 > 0.0 && o4 > 0.0) || (o3 < 0.0 && o4 < 0.0) {
+        return false;
+    }
+    if o1 == 0.0 && o2 == 0.0 {
+        // Collinear: they meet only if their extents along the line overlap.
+        let along = |v: Point| v.0 * d.0 + v.1 * d.1;
+        let (s0, s1) = (along(p), along(q));
+        let (t0, t1) = (along(a), along(b));
+        return s0.min(s1) <= t0.max(t1) && t0.min(t1) <= s0.max(s1);
+    }
+    true
+}
+
+/// Whether the segment `p–q` meets the boundary of the closed polygon `outline`.
+///
+/// The sensor is never inside another outline in a valid scene, and a corner of the target inside
+/// an occluder is hidden only if the segment crosses that occluder's boundary, which it then does
+/// (it starts outside); so the boundary test is the line-of-sight test.
+#[inline]
+pub fn segment_hits_outline(p: Point, q: Point, outline: &[Point]) -> bool {
+    let n = outline.len();
+    if n == 0 {
+        return false;
+    }
+    let mut prev = outline[n - 1];
+    for &next in outline {
+        if segments_intersect(p, q, prev, next) {
+            return true;
+        }
+        prev = next;
+    }
+    false
+}
+
+/// `atan2(y, x)` to within 2e-5 rad (a minimax polynomial), about five times cheaper than the
+/// library call; used for every angle of the sensor model so all of them agree.
+#[inline]
+pub fn fast_atan2(y: f32, x: f32) -> f32 {
+    use core::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    if ax == 0.0 && ay == 0.0 {
+        return 0.0;
+    }
+    let (num, den) = if ay <= ax { (ay, ax) } else { (ax, ay) };
+    let t = num / den;
+    let t2 = t * t;
+    // atan(t) on [0, 1], error below 1.1e-5 rad (Abramowitz & Stegun 4.4.49-style fit).
+    let mut a = t
+        * (0.999_866_0
+            + t2 * (-0.330_299_5 + t2 * (0.180_141_0 + t2 * (-0.085_133 + t2 * 0.020_835_1))));
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 {
+        -a
+    } else {
+        a
+    }
+}
+
+/// `angle` wrapped into `(-π, π]`.
+#[inline]
+pub fn wrap_angle(angle: f32) -> f32 {
+    use core::f32::consts::{PI, TAU};
+    let mut a = angle % TAU;
+    if a > PI {
+        a -= TAU;
+    } else if a <= -PI {
+        a += TAU;
+    }
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crossing_touching_and_missing_segments() {
+        // An X crossing at (1, 1).
+        assert!(segments_intersect(
+            (0.0, 0.0),
+            (2.0, 2.0),
+            (0.0, 2.0),
+            (2.0, 0.0)
+        ));
+        // Touching at an endpoint counts.
+        assert!(segments_intersect(
+            (0.0, 0.0),
+            (1.0, 1.0),
+            (1.0, 1.0),
+            (2.0, 0.0)
+        ));
+        // Parallel, apart.
+        assert!(!segments_intersect(
+            (0.0, 0.0),
+            (2.0, 0.0),
+            (0.0, 1.0),
+            (2.0, 1.0)
+        ));
+        // Collinear, disjoint, then overlapping.
+        assert!(!segments_intersect(
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (2.0, 0.0),
+            (3.0, 0.0)
+        ));
+        assert!(segments_intersect(
+            (0.0, 0.0),
+            (2.5, 0.0),
+            (2.0, 0.0),
+            (3.0, 0.0)
+        ));
+        // Would cross if extended, but the segment stops short.
+        assert!(!segments_intersect(
+            (0.0, 0.0),
+            (0.9, 0.0),
+            (1.0, -1.0),
+            (1.0, 1.0)
+        ));
+    }
+
+    #[test]
+    fn segment_through_a_unit_square_is_blocked_and_one_beside_it_is_not() {
+        let square = [(1.0, -0.5), (2.0, -0.5), (2.0, 0.5), (1.0, 0.5)];
+        assert!(segment_hits_outline((0.0, 0.0), (3.0, 0.0), &square));
+        assert!(!segment_hits_outline((0.0, 0.0), (3.0, 2.0), &square));
+    }
+
+    #[test]
+    fn fast_atan2_agrees_with_the_library_everywhere() {
+        for i in 0..3600 {
+            let a = i as f32 * core::f32::consts::TAU / 3600.0 - core::f32::consts::PI;
+            for r in [0.01_f32, 1.0, 300.0] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                let err = wrap_angle(fast_atan2(y, x) - y.atan2(x)).abs();
+                assert!(err < 2e-5, "angle {a}: error {err}");
+            }
+        }
+    }
+
+    #[test]
+    fn wrap_angle_maps_into_the_half_open_interval() {
+        use core::f32::consts::PI;
+        assert_eq!(wrap_angle(0.0), 0.0);
+        assert!((wrap_angle(1.5 * PI) + 0.5 * PI).abs() < 1e-6);
+        assert!((wrap_angle(-1.5 * PI) - 0.5 * PI).abs() < 1e-6);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,179 @@
+//! A uniform grid over axis-aligned boxes, for "what is near this point" queries.
+//!
+//! Built once from a list of boxes (static obstacles once per map, agents once per tick, V2X
+//! stations once per tick) into a compressed layout: one offset per cell into one item array, so
+//! a query touches only the cells overlapping the query box and never allocates. An item whose box
+//! spans several cells is listed in each of them, so query results may repeat an item; callers
+//! that need a set sort and deduplicate.
+
+use crate::world::Point;
+
+/// Most cells along one axis; beyond this the cell size grows so memory stays bounded even for
+/// stray coordinates (a vehicle teleported far away by SUMO).
+const MAX_CELLS_PER_AXIS: usize = 1024;
+
+/// A uniform grid of square cells holding item indices.
+#[derive(Clone, Debug)]
+pub struct UniformGrid {
+    /// World position of the lower-left corner of cell (0, 0).
+    origin: Point,
+    /// Cell side, metres.
+    cell_m: f32,
+    /// Cells along x.
+    nx: usize,
+    /// Cells along y.
+    ny: usize,
+    /// `starts[c]..starts[c + 1]` indexes `items` for cell `c = iy * nx + ix`.
+    starts: Vec<u32>,
+    /// Item indices, grouped by cell.
+    items: Vec<u32>,
+}
+
+impl UniformGrid {
+    /// Builds a grid with cells of about `cell_m` metres over `boxes` (`(min, max)` corners);
+    /// item `i` is `boxes[i]`. Boxes with a non-finite coordinate are left out (never found).
+    pub fn from_boxes(cell_m: f32, boxes: &[(Point, Point)]) -> Self {
+        let finite = |b: &(Point, Point)| {
+            b.0 .0.is_finite() && b.0 .1.is_finite() && b.1 .0.is_finite() && b.1 .1.is_finite()
+        };
+        let mut lo = (f32::INFINITY, f32::INFINITY);
+        let mut hi = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+        for b in boxes.iter().filter(|b| finite(b)) {
+            lo = (lo.0.min(b.0 .0), lo.1.min(b.0 .1));
+            hi = (hi.0.max(b.1 .0), hi.1.max(b.1 .1));
+        }
+        if lo.0 > hi.0 {
+            // No finite box: a single empty cell.
+            lo = (0.0, 0.0);
+            hi = (0.0, 0.0);
+        }
+        let cell_m = if cell_m.is_finite() && cell_m > 0.0 {
+            cell_m
+        } else {
+            1.0
+        };
+        let extent = (hi.0 - lo.0).max(hi.1 - lo.1);
+        let cell_m = cell_m.max(extent / MAX_CELLS_PER_AXIS as f32);
+        let nx = (((hi.0 - lo.0) / cell_m) as usize + 1).min(MAX_CELLS_PER_AXIS);
+        let ny = (((hi.1 - lo.1) / cell_m) as usize + 1).min(MAX_CELLS_PER_AXIS);
+        let mut grid = UniformGrid {
+            origin: lo,
+            cell_m,
+            nx,
+            ny,
+            starts: vec![0; nx * ny + 1],
+            items: Vec::new(),
+        };
+        // Two passes: count per cell, then place (counting sort), so `items` is one allocation.
+        for b in boxes.iter().filter(|b| finite(b)) {
+            let (x0, y0, x1, y1) = grid.cell_range(b.0, b.1);
+            for iy in y0..=y1 {
+                for ix in x0..=x1 {
+                    grid.starts[iy * nx + ix + 1] += 1;
+                }
+            }
+        }
+        for c in 0..nx * ny {
+            grid.starts[c + 1] += grid.starts[c];
+        }
+        let mut fill = grid.starts.clone();
+        grid.items = vec![0; grid.starts[nx * ny] as usize];
+        for (i, b) in boxes.iter().enumerate().filter(|(_, b)| finite(b)) {
+            let (x0, y0, x1, y1) = grid.cell_range(b.0, b.1);
+            for iy in y0..=y1 {
+                for ix in x0..=x1 {
+                    let c = iy * nx + ix;
+                    grid.items[fill[c] as usize] = i as u32;
+                    fill[c] += 1;
+                }
+            }
+        }
+        grid
+    }
+
+    /// Builds a grid over points (boxes of zero size).
+    pub fn from_points(cell_m: f32, points: &[Point]) -> Self {
+        let boxes: Vec<(Point, Point)> = points.iter().map(|&p| (p, p)).collect();
+        Self::from_boxes(cell_m, &boxes)
+    }
+
+    /// Appends to `out` every item whose box may overlap the box `(min, max)`: all items of the
+    /// cells the query box overlaps (a superset, possibly with repeats).
+    pub fn query(&self, min: Point, max: Point, out: &mut Vec<u32>) {
+        if !(min.0 <= max.0 && min.1 <= max.1) {
+            return;
+        }
+        let far_x = self.origin.0 + self.cell_m * self.nx as f32;
+        let far_y = self.origin.1 + self.cell_m * self.ny as f32;
+        if max.0 < self.origin.0 || max.1 < self.origin.1 || min.0 > far_x || min.1 > far_y {
+            return;
+        }
+        let (x0, y0, x1, y1) = self.cell_range(min, max);
+        for iy in y0..=y1 {
+            let row = iy * self.nx;
+            let (a, b) = (
+                self.starts[row + x0] as usize,
+                self.starts[row + x1 + 1] as usize,
+            );
+            // Cells of one row are contiguous in `items`.
+            out.extend_from_slice(&self.items[a..b]);
+        }
+    }
+
+    /// Appends every item whose box may overlap the disc of `radius` around `center`.
+    pub fn query_radius(&self, center: Point, radius: f32, out: &mut Vec<u32>) {
+        self.query(
+            (center.0 - radius, center.1 - radius),
+            (center.0 + radius, center.1 + radius),
+            out,
+        );
+    }
+
+    /// Inclusive cell index range `(x0, y0, x1, y1)` covered by a box, clamped to the grid.
+    fn cell_range(&self, min: Point, max: Point) -> (usize, usize, usize, usize) {
+        let ix = |x: f32| (((x - self.origin.0) / self.cell_m).max(0.0) as usize).min(self.nx - 1);
+        let iy = |y: f32| (((y - self.origin.1) / self.cell_m).max(0.0) as usize).min(self.ny - 1);
+        (ix(min.0), iy(min.1), ix(max.0), iy(max.1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn query_finds_boxes_overlapping_the_query_and_skips_far_ones() {
+        // Cells of 10 m from the lowest corner (1, 1): box 0 in cell (0, 0), box 1 spans cells
+        // x 1..=3, box 2 far away in cell (9, 9).
+        let boxes = [
+            ((1.0, 1.0), (2.0, 2.0)),
+            ((15.0, 5.0), (35.0, 6.0)),
+            ((95.0, 95.0), (96.0, 96.0)),
+        ];
+        let grid = UniformGrid::from_boxes(10.0, &boxes);
+        let mut out = Vec::new();
+        grid.query((30.0, 0.0), (31.0, 9.0), &mut out);
+        // Cells x 2 and 3 both list box 1: repeats are allowed.
+        assert_eq!(out, vec![1, 1]);
+        out.clear();
+        grid.query((0.0, 0.0), (25.0, 9.0), &mut out);
+        out.sort_unstable();
+        out.dedup();
+        assert_eq!(out, vec![0, 1]);
+        out.clear();
+        grid.query_radius((95.5, 95.5), 1.0, &mut out);
+        assert_eq!(out, vec![2]);
+    }
+
+    #[test]
+    fn non_finite_boxes_are_never_found_and_empty_grids_answer_nothing() {
+        let grid = UniformGrid::from_points(10.0, &[(f32::NAN, 0.0), (5.0, 5.0)]);
+        let mut out = Vec::new();
+        grid.query((-1e9, -1e9), (1e9, 1e9), &mut out);
+        assert_eq!(out, vec![1]);
+        let empty = UniformGrid::from_points(10.0, &[]);
+        out.clear();
+        empty.query((-1.0, -1.0), (1.0, 1.0), &mut out);
+        assert!(out.is_empty());
+    }
+}

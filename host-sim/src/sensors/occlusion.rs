@@ -1,0 +1,281 @@
+//! Occlusion: which outline corners a sensor has line of sight to.
+//!
+//! Rule (Artery's FoV sensor): a corner of a target's outline is visible when it lies in a
+//! camera's view and the segment from the sensor to it meets no other outline — no other agent,
+//! no static obstacle (touching counts as blocking); the target's own outline and the observer's
+//! do not block. Visible share = visible corners / corners of the outline (4 for road users).
+//!
+//! The fast path never tests a ray against everything: per observer, every outline near enough to
+//! matter goes into an *angular index* — 512 bins of the full circle, each listing the outlines
+//! whose angular extent (seen from the sensor, padded) overlaps it, nearest first. A ray is tested
+//! exactly only against the outlines of its own bin, and the scan stops at the first outline
+//! farther than the corner. Since the extent bounds are conservative, the result is the same as
+//! the all-pairs test ([`super::SensingWorld::visibility_brute_force`]).
+
+use core::f32::consts::{PI, TAU};
+
+use super::geometry::{fast_atan2, segment_hits_outline, wrap_angle};
+use crate::world::Point;
+
+/// Angular bins of the full circle in the per-observer index (0.7° each).
+pub const ANGULAR_BINS: usize = 512;
+
+/// Angular padding of every extent, radians: covers the 2e-5 rad error of [`fast_atan2`] on both
+/// the extent and the ray, and float rounding, with a wide margin.
+const ANGLE_PAD: f32 = 1e-3;
+/// Distance padding of every lower bound, metres.
+const DISTANCE_PAD: f32 = 1e-3;
+/// Outlines with a bounding radius above this get their exact extent from their vertices
+/// (buildings); smaller ones use the bounding-circle bound (one angle instead of many).
+const LARGE_RADIUS_M: f32 = 4.0;
+
+/// An outline to test rays against, identified by a shape id (see [`ShapeId`]).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Occluder {
+    /// Which shape.
+    pub id: ShapeId,
+    /// Lower bound of its distance from the sensor, metres.
+    pub min_distance: f32,
+}
+
+/// Agents are `ShapeId(index)`, static obstacles `ShapeId(OBSTACLE_BIT | index)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub(super) struct ShapeId(pub u32);
+
+/// The bit marking a static obstacle's shape id.
+pub(super) const OBSTACLE_BIT: u32 = 1 << 31;
+
+/// The angular extent of an outline seen from the sensor, radians, unwrapped (`lo <= hi`), or
+/// `None` when it surrounds the sensor (every direction).
+pub(super) fn angular_extent(
+    sensor: Point,
+    centre: Point,
+    radius: f32,
+    outline: &[Point],
+) -> Option<(f32, f32)> {
+    let c = (centre.0 - sensor.0, centre.1 - sensor.1);
+    let d = (c.0 * c.0 + c.1 * c.1).sqrt();
+    if d <= radius * 1.001 + 1e-3 {
+        // The bounding circle holds the sensor. Large outlines may still not: use the vertices.
+        if radius <= LARGE_RADIUS_M || d < 1e-3 {
+            return None;
+        }
+    }
+    let theta = fast_atan2(c.1, c.0);
+    if radius <= LARGE_RADIUS_M || d > radius * 4.0 {
+        // Every point of the bounding circle is within asin(r/d) of the centre direction, and
+        // asin(x) <= x / sqrt(1 - x²).
+        let x = radius / d;
+        let half = x / (1.0 - x * x).sqrt() + ANGLE_PAD;
+        return Some((theta - half, theta + half));
+    }
+    // Exact: each edge sweeps the (signed, < π) angle between its end points; unwrap along the
+    // outline. A winding of ±2π means the sensor is inside.
+    let rel = |v: &Point| {
+        let p = (v.0 - sensor.0, v.1 - sensor.1);
+        fast_atan2(c.0 * p.1 - c.1 * p.0, c.0 * p.0 + c.1 * p.1)
+    };
+    let first = rel(outline.first()?);
+    let (mut lo, mut hi, mut cum, mut prev) = (first, first, first, first);
+    for v in outline.iter().skip(1).chain(core::iter::once(&outline[0])) {
+        let phi = rel(v);
+        let step = wrap_angle(phi - prev);
+        if step.abs() >= PI - 1e-4 {
+            return None; // an edge passes (almost) through the sensor
+        }
+        cum += step;
+        lo = lo.min(cum);
+        hi = hi.max(cum);
+        prev = phi;
+    }
+    if (cum - first).abs() > PI || hi - lo >= TAU - 2.0 * ANGLE_PAD {
+        return None;
+    }
+    Some((theta + lo - ANGLE_PAD, theta + hi + ANGLE_PAD))
+}
+
+/// Lower bound of the distance from `sensor` to an outline (exact for large outlines, the
+/// bounding-circle bound for small ones), minus a small pad.
+pub(super) fn min_distance(sensor: Point, centre: Point, radius: f32, outline: &[Point]) -> f32 {
+    let (dx, dy) = (centre.0 - sensor.0, centre.1 - sensor.1);
+    let bound = (dx * dx + dy * dy).sqrt() - radius;
+    if radius <= LARGE_RADIUS_M || outline.is_empty() {
+        return (bound - DISTANCE_PAD).max(0.0);
+    }
+    let mut best = f32::INFINITY;
+    let mut prev = outline[outline.len() - 1];
+    for &next in outline {
+        best = best.min(point_segment_distance(sensor, prev, next));
+        prev = next;
+    }
+    (best.max(bound) - DISTANCE_PAD).max(0.0)
+}
+
+fn point_segment_distance(p: Point, a: Point, b: Point) -> f32 {
+    let (ex, ey) = (b.0 - a.0, b.1 - a.1);
+    let len2 = ex * ex + ey * ey;
+    let t = if len2 > 0.0 {
+        (((p.0 - a.0) * ex + (p.1 - a.1) * ey) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (qx, qy) = (a.0 + t * ex - p.0, a.1 + t * ey - p.1);
+    (qx * qx + qy * qy).sqrt()
+}
+
+/// The bin of a direction `angle` in `[-π, π]`.
+#[inline]
+pub(super) fn bin_of(angle: f32) -> usize {
+    let b = ((angle + PI) * (ANGULAR_BINS as f32 / TAU)) as i64;
+    b.clamp(0, ANGULAR_BINS as i64 - 1) as usize
+}
+
+/// Per-observer angular index of occluders, reused between observers (no allocation once warm).
+#[derive(Default)]
+pub(super) struct AngularIndex {
+    /// Occluders in ascending `min_distance`.
+    occluders: Vec<Occluder>,
+    /// Extent per occluder (bin range, unwrapped; `None` = all bins).
+    extents: Vec<Option<(i64, i64)>>,
+    /// `starts[b]..starts[b + 1]` indexes `entries` for bin `b`.
+    starts: Vec<u32>,
+    /// Indices into `occluders`, per bin, ascending (so nearest first).
+    entries: Vec<u32>,
+}
+
+impl AngularIndex {
+    /// Rebuilds the index from `(occluder, extent)` pairs (any order).
+    pub fn rebuild(&mut self, items: &mut Vec<(Occluder, Option<(f32, f32)>)>) {
+        items.sort_unstable_by(|a, b| {
+            a.0.min_distance
+                .total_cmp(&b.0.min_distance)
+                .then(a.0.id.cmp(&b.0.id))
+        });
+        self.occluders.clear();
+        self.extents.clear();
+        let scale = ANGULAR_BINS as f32 / TAU;
+        for (occ, ext) in items.iter() {
+            self.occluders.push(*occ);
+            self.extents.push(ext.and_then(|(lo, hi)| {
+                let (b0, b1) = (
+                    ((lo + PI) * scale).floor() as i64,
+                    ((hi + PI) * scale).floor() as i64,
+                );
+                (b1 - b0 + 1 < ANGULAR_BINS as i64).then_some((b0, b1))
+            }));
+        }
+        self.starts.clear();
+        self.starts.resize(ANGULAR_BINS + 1, 0);
+        let bins = ANGULAR_BINS as i64;
+        let for_each_bin = |ext: &Option<(i64, i64)>, f: &mut dyn FnMut(usize)| match ext {
+            Some((b0, b1)) => (*b0..=*b1).for_each(|b| f(b.rem_euclid(bins) as usize)),
+            None => (0..ANGULAR_BINS).for_each(f),
+        };
+        for ext in &self.extents {
+            for_each_bin(ext, &mut |b| self.starts[b + 1] += 1);
+        }
+        for b in 0..ANGULAR_BINS {
+            self.starts[b + 1] += self.starts[b];
+        }
+        self.entries.clear();
+        self.entries.resize(self.starts[ANGULAR_BINS] as usize, 0);
+        let mut fill: [u32; ANGULAR_BINS] = [0; ANGULAR_BINS];
+        fill.copy_from_slice(&self.starts[..ANGULAR_BINS]);
+        for (i, ext) in self.extents.iter().enumerate() {
+            let entries = &mut self.entries;
+            for_each_bin(ext, &mut |b| {
+                entries[fill[b] as usize] = i as u32;
+                fill[b] += 1;
+            });
+        }
+    }
+
+    /// Whether the segment from `sensor` to `corner` (at `angle`, `distance` from the sensor) meets
+    /// an occluder other than `target`; `outline(id)` gives an occluder's outline.
+    pub fn blocked<'a>(
+        &self,
+        sensor: Point,
+        corner: Point,
+        angle: f32,
+        distance: f32,
+        target: ShapeId,
+        outline: impl Fn(ShapeId) -> &'a [Point],
+    ) -> bool {
+        let b = bin_of(angle);
+        let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);
+        for &i in &self.entries[s..e] {
+            let occ = self.occluders[i as usize];
+            if occ.min_distance > distance {
+                break; // nearest first: nothing farther can cut the segment
+            }
+            if occ.id != target && segment_hits_outline(sensor, corner, outline(occ.id)) {
+                return true;
+            }
+        }
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(cx: f32, cy: f32, half: f32) -> Vec<Point> {
+        vec![
+            (cx - half, cy - half),
+            (cx + half, cy - half),
+            (cx + half, cy + half),
+            (cx - half, cy + half),
+        ]
+    }
+
+    #[test]
+    fn small_outline_extent_is_centred_on_its_direction() {
+        // A 1 m-radius disc 10 m north: asin bound 0.1/sqrt(0.99) = 0.10050 rad either side.
+        let (lo, hi) =
+            angular_extent((0.0, 0.0), (0.0, 10.0), 1.0, &square(0.0, 10.0, 0.7)).unwrap();
+        assert!((lo - (PI / 2.0 - 0.100_50 - ANGLE_PAD)).abs() < 1e-4);
+        assert!((hi - (PI / 2.0 + 0.100_50 + ANGLE_PAD)).abs() < 1e-4);
+    }
+
+    #[test]
+    fn large_outline_extent_comes_from_its_vertices_and_wraps_past_pi() {
+        // A 20 m square west of the sensor, from x = -30 to -10, y = -10..10: seen between the
+        // directions to (-10, 10) and (-10, -10), i.e. 135°..225°, across ±π.
+        let outline = square(-20.0, 0.0, 10.0);
+        let (lo, hi) = angular_extent((0.0, 0.0), (-20.0, 0.0), 14.15, &outline).unwrap();
+        assert!(
+            (hi - lo - (PI / 2.0 + 2.0 * ANGLE_PAD)).abs() < 1e-3,
+            "{lo}..{hi}"
+        );
+        assert!((wrap_angle(lo) - 0.75 * PI).abs() < 2e-3);
+        // Inside the square: every direction.
+        assert_eq!(
+            angular_extent((-20.0, 1.0), (-20.0, 0.0), 14.15, &outline),
+            None
+        );
+        // The exact distance to it is 10 m.
+        assert!((min_distance((0.0, 0.0), (-20.0, 0.0), 14.15, &outline) - 10.0).abs() < 2e-3);
+    }
+
+    #[test]
+    fn index_finds_the_occluder_in_the_ray_bin_and_ignores_the_target() {
+        let wall = square(5.0, 0.0, 1.0);
+        let outlines = [wall.clone()];
+        let ext = angular_extent((0.0, 0.0), (5.0, 0.0), 1.42, &wall);
+        let occ = Occluder {
+            id: ShapeId(0),
+            min_distance: 3.5,
+        };
+        let mut index = AngularIndex::default();
+        index.rebuild(&mut vec![(occ, ext)]);
+        let get = |id: ShapeId| outlines[id.0 as usize].as_slice();
+        assert!(index.blocked((0.0, 0.0), (10.0, 0.0), 0.0, 10.0, ShapeId(7), get));
+        // Same ray, but the wall is the target itself.
+        assert!(!index.blocked((0.0, 0.0), (10.0, 0.0), 0.0, 10.0, ShapeId(0), get));
+        // Stops short of the wall.
+        assert!(!index.blocked((0.0, 0.0), (3.0, 0.0), 0.0, 3.0, ShapeId(7), get));
+        // Other direction.
+        assert!(!index.blocked((0.0, 0.0), (0.0, 10.0), PI / 2.0, 10.0, ShapeId(7), get));
+    }
+}

@@ -1,0 +1,381 @@
+//! The sensing world: static obstacles indexed once, agents indexed per tick, and the two
+//! visibility computations (indexed, and the all-pairs reference it must equal).
+
+use std::collections::HashMap;
+
+use civs_firmware::messages::PerceivedObject;
+
+use super::camera::CameraConfig;
+use super::geometry::{fast_atan2, segment_hits_outline, wrap_angle};
+use super::grid::UniformGrid;
+use super::occlusion::{
+    angular_extent, min_distance, AngularIndex, Occluder, ShapeId, OBSTACLE_BIT,
+};
+use super::{Truth, Visibility, FURNITURE};
+use crate::world::{Agent, Map, Point};
+
+/// Grid cell side for static obstacles and agents, metres.
+const GRID_CELL_M: f32 = 20.0;
+
+/// An outline with its bounding circle.
+#[derive(Clone, Debug)]
+struct Shape {
+    outline: Vec<Point>,
+    centre: Point,
+    radius: f32,
+}
+
+impl Shape {
+    fn new(outline: Vec<Point>) -> Self {
+        let n = outline.len().max(1) as f32;
+        let (sx, sy) = outline
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+        let centre = (sx / n, sy / n);
+        let radius = outline
+            .iter()
+            .map(|p| ((p.0 - centre.0).powi(2) + (p.1 - centre.1).powi(2)).sqrt())
+            .fold(0.0, f32::max);
+        Shape {
+            outline,
+            centre,
+            radius,
+        }
+    }
+
+    fn bounding_box(&self) -> (Point, Point) {
+        let mut lo = (f32::INFINITY, f32::INFINITY);
+        let mut hi = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+        for p in &self.outline {
+            lo = (lo.0.min(p.0), lo.1.min(p.1));
+            hi = (hi.0.max(p.0), hi.1.max(p.1));
+        }
+        (lo, hi)
+    }
+}
+
+/// A static obstacle: its outline, whether it is detectable, and its oriented box for reports.
+#[derive(Clone, Debug)]
+struct StaticShape {
+    shape: Shape,
+    /// Street furniture is detectable; buildings are not.
+    detectable: bool,
+    /// Oriented box along the first edge: centre, heading, length, width.
+    centre: Point,
+    heading: f32,
+    length: f32,
+    width: f32,
+}
+
+impl StaticShape {
+    fn new(outline: Vec<Point>, detectable: bool) -> Self {
+        let shape = Shape::new(outline);
+        let (centre, heading, length, width) = oriented_box(&shape.outline);
+        StaticShape {
+            shape,
+            detectable,
+            centre,
+            heading,
+            length,
+            width,
+        }
+    }
+}
+
+/// The box aligned with the outline's first edge: `(centre, heading, length, width)`.
+fn oriented_box(outline: &[Point]) -> (Point, f32, f32, f32) {
+    let Some(&first) = outline.first() else {
+        return ((0.0, 0.0), 0.0, 0.0, 0.0);
+    };
+    let second = outline.get(1).copied().unwrap_or(first);
+    let heading = (second.1 - first.1).atan2(second.0 - first.0);
+    let (s, c) = heading.sin_cos();
+    let (mut a0, mut a1, mut b0, mut b1) = (
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+    );
+    for p in outline {
+        let (a, b) = (c * p.0 + s * p.1, -s * p.0 + c * p.1);
+        (a0, a1, b0, b1) = (a0.min(a), a1.max(a), b0.min(b), b1.max(b));
+    }
+    let (am, bm) = ((a0 + a1) * 0.5, (b0 + b1) * 0.5);
+    (
+        (c * am - s * bm, s * am + c * bm),
+        heading,
+        a1 - a0,
+        b1 - b0,
+    )
+}
+
+/// The four corners of an agent's outline in the world frame, counter-clockwise.
+fn agent_corners(agent: &Agent) -> [Point; 4] {
+    let (s, c) = agent.pose.heading.sin_cos();
+    let (hl, hw) = (agent.length * 0.5, agent.width * 0.5);
+    let (x, y) = (agent.pose.x, agent.pose.y);
+    let corner = |a: f32, b: f32| (x + c * a - s * b, y + s * a + c * b);
+    [
+        corner(hl, hw),
+        corner(-hl, hw),
+        corner(-hl, -hw),
+        corner(hl, -hw),
+    ]
+}
+
+/// Map geometry indexed for sensing, plus the current tick's agents.
+#[derive(Clone, Debug)]
+pub struct SensingWorld {
+    statics: Vec<StaticShape>,
+    static_grid: UniformGrid,
+    agents: Vec<Agent>,
+    agent_shapes: Vec<Shape>,
+    agent_by_id: HashMap<u32, usize>,
+    agent_grid: UniformGrid,
+    max_agent_radius: f32,
+}
+
+/// Reusable buffers of one thread's visibility queries.
+#[derive(Default)]
+pub(super) struct Scratch {
+    near_agents: Vec<u32>,
+    near_statics: Vec<u32>,
+    items: Vec<(Occluder, Option<(f32, f32)>)>,
+    index: AngularIndex,
+}
+
+impl SensingWorld {
+    /// Indexes `map.obstacles` (buildings and street furniture) in a uniform grid, once.
+    pub fn new(map: &Map) -> Self {
+        let statics: Vec<StaticShape> = map
+            .obstacles
+            .iter()
+            .map(|o| StaticShape::new(o.outline.clone(), o.class == Some(FURNITURE)))
+            .collect();
+        let boxes: Vec<(Point, Point)> = statics.iter().map(|s| s.shape.bounding_box()).collect();
+        SensingWorld {
+            static_grid: UniformGrid::from_boxes(GRID_CELL_M, &boxes),
+            statics,
+            agents: Vec::new(),
+            agent_shapes: Vec::new(),
+            agent_by_id: HashMap::new(),
+            agent_grid: UniformGrid::from_points(GRID_CELL_M, &[]),
+            max_agent_radius: 0.0,
+        }
+    }
+
+    /// Takes this tick's road users (outlines and their grid index, rebuilt each call).
+    pub fn update(&mut self, agents: &[Agent]) {
+        self.agents.clear();
+        self.agents.extend_from_slice(agents);
+        self.agent_shapes.clear();
+        self.agent_shapes.extend(agents.iter().map(|a| Shape {
+            outline: agent_corners(a).to_vec(),
+            centre: (a.pose.x, a.pose.y),
+            radius: 0.5 * (a.length * a.length + a.width * a.width).sqrt(),
+        }));
+        self.max_agent_radius = self
+            .agent_shapes
+            .iter()
+            .map(|s| s.radius)
+            .fold(0.0, f32::max);
+        self.agent_by_id = agents.iter().enumerate().map(|(i, a)| (a.id, i)).collect();
+        let centres: Vec<Point> = self.agent_shapes.iter().map(|s| s.centre).collect();
+        self.agent_grid = UniformGrid::from_points(GRID_CELL_M, &centres);
+    }
+
+    /// The road users given to the last [`update`](Self::update).
+    pub fn agents(&self) -> &[Agent] {
+        &self.agents
+    }
+
+    fn outline(&self, id: ShapeId) -> &[Point] {
+        if id.0 & OBSTACLE_BIT != 0 {
+            &self.statics[(id.0 & !OBSTACLE_BIT) as usize].shape.outline
+        } else {
+            &self.agent_shapes[id.0 as usize].outline
+        }
+    }
+
+    fn shape(&self, id: ShapeId) -> &Shape {
+        if id.0 & OBSTACLE_BIT != 0 {
+            &self.statics[(id.0 & !OBSTACLE_BIT) as usize].shape
+        } else {
+            &self.agent_shapes[id.0 as usize]
+        }
+    }
+
+    /// Counts the target's corners that are in view and not blocked by `blocked(corner, angle,
+    /// distance)`, and returns its [`Visibility`] if any is.
+    fn target_visibility(
+        &self,
+        ego: &Agent,
+        cfg: &CameraConfig,
+        target: ShapeId,
+        truth: Truth,
+        blocked: impl Fn(Point, f32, f32) -> bool,
+    ) -> Option<Visibility> {
+        let sensor = (ego.pose.x, ego.pose.y);
+        let shape = self.shape(target);
+        let mut visible = 0u32;
+        for &corner in &shape.outline {
+            let (dx, dy) = (corner.0 - sensor.0, corner.1 - sensor.1);
+            let distance = (dx * dx + dy * dy).sqrt();
+            let angle = fast_atan2(dy, dx);
+            if cfg.sees(wrap_angle(angle - ego.pose.heading), distance)
+                && !blocked(corner, angle, distance)
+            {
+                visible += 1;
+            }
+        }
+        (visible > 0).then(|| {
+            let (dx, dy) = (shape.centre.0 - sensor.0, shape.centre.1 - sensor.1);
+            Visibility {
+                truth,
+                visible_share: visible as f32 / shape.outline.len() as f32,
+                distance_m: (dx * dx + dy * dy).sqrt(),
+            }
+        })
+    }
+
+    /// The fast path behind [`SensingWorld::visibility`].
+    pub(super) fn visibility_indexed(
+        &self,
+        ego: &Agent,
+        cfg: &CameraConfig,
+        s: &mut Scratch,
+    ) -> Vec<Visibility> {
+        let sensor = (ego.pose.x, ego.pose.y);
+        let range = cfg.max_range_m();
+        let ego_index = self.agent_by_id.get(&ego.id).copied();
+        s.near_agents.clear();
+        self.agent_grid
+            .query_radius(sensor, range + self.max_agent_radius, &mut s.near_agents);
+        s.near_agents.sort_unstable();
+        s.near_statics.clear();
+        self.static_grid
+            .query_radius(sensor, range, &mut s.near_statics);
+        s.near_statics.sort_unstable();
+        s.near_statics.dedup();
+        s.near_agents.retain(|&i| Some(i as usize) != ego_index);
+
+        // Occluders: everything near enough to cut a ray of length <= range.
+        s.items.clear();
+        let ids = s
+            .near_agents
+            .iter()
+            .map(|&i| ShapeId(i))
+            .chain(s.near_statics.iter().map(|&i| ShapeId(i | OBSTACLE_BIT)));
+        for id in ids {
+            let shape = self.shape(id);
+            let dmin = min_distance(sensor, shape.centre, shape.radius, &shape.outline);
+            if dmin <= range {
+                let extent = angular_extent(sensor, shape.centre, shape.radius, &shape.outline);
+                s.items.push((
+                    Occluder {
+                        id,
+                        min_distance: dmin,
+                    },
+                    extent,
+                ));
+            }
+        }
+        s.index.rebuild(&mut s.items);
+
+        let mut out = Vec::new();
+        let index = &s.index;
+        let blocked = |target: ShapeId| {
+            move |corner: Point, angle: f32, distance: f32| {
+                index.blocked(sensor, corner, angle, distance, target, |id| {
+                    self.outline(id)
+                })
+            }
+        };
+        for &i in &s.near_agents {
+            let truth = Truth::Agent(self.agents[i as usize].id);
+            out.extend(self.target_visibility(ego, cfg, ShapeId(i), truth, blocked(ShapeId(i))));
+        }
+        for &i in &s.near_statics {
+            if self.statics[i as usize].detectable {
+                let id = ShapeId(i | OBSTACLE_BIT);
+                out.extend(self.target_visibility(
+                    ego,
+                    cfg,
+                    id,
+                    Truth::Obstacle(i as usize),
+                    blocked(id),
+                ));
+            }
+        }
+        out
+    }
+
+    /// The all-pairs reference: every corner of every object tested against every other outline.
+    /// Slow (for tests and benchmarks); equal to [`SensingWorld::visibility`] by construction of
+    /// the index.
+    pub fn visibility_brute_force(&self, ego: &Agent, cfg: &CameraConfig) -> Vec<Visibility> {
+        let sensor = (ego.pose.x, ego.pose.y);
+        let ego_index = self.agent_by_id.get(&ego.id).copied();
+        let others: Vec<ShapeId> = (0..self.agents.len() as u32)
+            .filter(|&i| Some(i as usize) != ego_index)
+            .map(ShapeId)
+            .chain((0..self.statics.len() as u32).map(|i| ShapeId(i | OBSTACLE_BIT)))
+            .collect();
+        let blocked = |target: ShapeId| {
+            let others = &others;
+            move |corner: Point, _angle: f32, _distance: f32| {
+                others
+                    .iter()
+                    .any(|&o| o != target && segment_hits_outline(sensor, corner, self.outline(o)))
+            }
+        };
+        let mut out = Vec::new();
+        for (i, a) in self.agents.iter().enumerate() {
+            if Some(i) != ego_index {
+                let id = ShapeId(i as u32);
+                out.extend(self.target_visibility(ego, cfg, id, Truth::Agent(a.id), blocked(id)));
+            }
+        }
+        for (i, st) in self.statics.iter().enumerate() {
+            if st.detectable {
+                let id = ShapeId(i as u32 | OBSTACLE_BIT);
+                out.extend(self.target_visibility(ego, cfg, id, Truth::Obstacle(i), blocked(id)));
+            }
+        }
+        out
+    }
+
+    /// The noiseless report of `truth` as seen from `ego` (its vehicle frame, confidence 100);
+    /// `None` if `truth` names no agent of this tick or no obstacle of the map.
+    pub fn true_object(&self, ego: &Agent, truth: Truth) -> Option<PerceivedObject> {
+        let (centre, heading, speed, length, width, class) = match truth {
+            Truth::Agent(id) => {
+                let a = self.agents.get(*self.agent_by_id.get(&id)?)?;
+                (
+                    (a.pose.x, a.pose.y),
+                    a.pose.heading,
+                    a.speed,
+                    a.length,
+                    a.width,
+                    a.kind.class(),
+                )
+            }
+            Truth::Obstacle(i) => {
+                let s = self.statics.get(i)?;
+                (s.centre, s.heading, 0.0, s.length, s.width, FURNITURE)
+            }
+        };
+        let (ahead, left) = ego.pose.to_local(centre.0, centre.1);
+        Some(PerceivedObject {
+            id: truth.track_id(),
+            class,
+            ahead,
+            left,
+            heading: wrap_angle(heading - ego.pose.heading),
+            speed,
+            length,
+            width,
+            confidence: 100,
+        })
+    }
+}
