@@ -1,1 +1,231 @@
-//! config (being written).
+//! The run configuration: every key of `civs simulate`, as a TOML file (`--config run.toml`)
+//! and as command-line flags (which override the file).
+//!
+//! Unknown keys and bad values are refused with a message naming the key and what is allowed
+//! (serde's `deny_unknown_fields`, plus [`RunConfig::validate`] for ranges). The configuration a
+//! run used is written beside its results as `config.toml`, re-runnable with `--config`.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::MetricsConfig;
+use crate::protocols::etsi::EtsiConfig;
+use crate::protocols::ProtocolKind;
+
+/// Where road-user states come from (`--traffic`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrafficKind {
+    /// The built-in microscopic model on a built-in map (nothing to install).
+    Builtin,
+    /// SUMO co-simulation over TraCI (`--net`, `--routes`, optional `--additional`).
+    Sumo,
+    /// Replay of a SUMO FCD trace (`--fcd`, with `--net` for the roads).
+    Fcd,
+}
+
+impl TrafficKind {
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrafficKind::Builtin => "builtin",
+            TrafficKind::Sumo => "sumo",
+            TrafficKind::Fcd => "fcd",
+        }
+    }
+}
+
+/// The built-in maps `--map` accepts.
+pub const BUILTIN_MAPS: [&str; 2] = ["town01", "town02"];
+
+/// Everything a run depends on. Defaults: the paper's test setting (Town02, 200 connected
+/// vehicles, 160 s, the periodic baseline, seed 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Built-in map, `town01` or `town02` (ignored with SUMO traffic, whose `net` brings roads).
+    pub map: String,
+    /// Connected vehicles (the density), 1–1000. Overrides `traffic_model.connected`.
+    pub vehicles: usize,
+    /// Simulated duration, seconds (> 0; rounded down to whole 100 ms ticks).
+    pub duration: f64,
+    /// CPM protocol: periodic, etsi, etsi-lookahead or drl.
+    pub protocol: ProtocolKind,
+    /// Seed of every random draw in the run.
+    pub seed: u64,
+    /// Traffic source: builtin, sumo or fcd.
+    pub traffic: TrafficKind,
+    /// SUMO network (`.net.xml`), for `traffic = "sumo"` or `"fcd"`.
+    pub net: Option<PathBuf>,
+    /// SUMO additional file (polygons, POIs as occluders), optional.
+    pub additional: Option<PathBuf>,
+    /// SUMO routes (`.rou.xml`), for `traffic = "sumo"`.
+    pub routes: Option<PathBuf>,
+    /// SUMO FCD trace, for `traffic = "fcd"`.
+    pub fcd: Option<PathBuf>,
+    /// Model blob of the firmware's DQN, for `protocol = "drl"`.
+    pub model: Option<PathBuf>,
+    /// The ETSI generation rules (for `etsi` and `etsi-lookahead`).
+    pub etsi: EtsiConfig,
+    /// The metric definitions' parameters.
+    pub metrics: MetricsConfig,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            map: "town02".into(),
+            vehicles: 200,
+            duration: 160.0,
+            protocol: ProtocolKind::Periodic,
+            seed: 1,
+            traffic: TrafficKind::Builtin,
+            net: None,
+            additional: None,
+            routes: None,
+            fcd: None,
+            model: None,
+            etsi: EtsiConfig::default(),
+            metrics: MetricsConfig::default(),
+        }
+    }
+}
+
+/// Why a configuration was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for a run configuration (unknown key, wrong type, bad enum
+    /// value); toml's message names the key, its line, and the allowed keys or values.
+    #[error("config file {path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// toml's message.
+        message: String,
+    },
+    /// A value is out of its allowed range.
+    #[error("{key} = {value}: allowed {allowed}")]
+    Invalid {
+        /// The key (dotted for nested sections).
+        key: String,
+        /// The value given.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// The configuration could not be written.
+    #[error("cannot serialise the configuration: {0}")]
+    Serialise(String),
+}
+
+fn invalid(key: &str, value: impl ToString, allowed: impl ToString) -> ConfigError {
+    ConfigError::Invalid {
+        key: key.into(),
+        value: value.to_string(),
+        allowed: allowed.to_string(),
+    }
+}
+
+impl RunConfig {
+    /// Parse a configuration from TOML text; `origin` names it in messages.
+    pub fn from_toml(text: &str, origin: &Path) -> Result<Self, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Read and parse a configuration file.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// The configuration as TOML, re-readable with [`RunConfig::from_toml`].
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string(self).map_err(|e| ConfigError::Serialise(e.to_string()))
+    }
+
+    /// Ticks of 100 ms the run simulates.
+    pub fn ticks(&self) -> u32 {
+        (self.duration * 10.0 + 1e-6).floor() as u32
+    }
+
+    /// Check every value against its allowed range and the combination of keys.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.traffic == TrafficKind::Builtin && !BUILTIN_MAPS.contains(&self.map.as_str()) {
+            return Err(invalid("map", &self.map, BUILTIN_MAPS.join(", ")));
+        }
+        if !(1..=1000).contains(&self.vehicles) {
+            return Err(invalid("vehicles", self.vehicles, "1..=1000"));
+        }
+        if !(self.duration.is_finite() && self.duration >= 0.1 && self.duration <= 86_400.0) {
+            return Err(invalid("duration", self.duration, "0.1..=86400 seconds"));
+        }
+        let need = |key: &str, value: &Option<PathBuf>, why: &str| match value {
+            Some(_) => Ok(()),
+            None => Err(invalid(key, "(missing)", why)),
+        };
+        match self.traffic {
+            TrafficKind::Builtin => {}
+            TrafficKind::Sumo => {
+                need("net", &self.net, "a SUMO .net.xml path with traffic = sumo")?;
+                need(
+                    "routes",
+                    &self.routes,
+                    "a SUMO .rou.xml path with traffic = sumo",
+                )?;
+            }
+            TrafficKind::Fcd => {
+                need("net", &self.net, "a SUMO .net.xml path with traffic = fcd")?;
+                need("fcd", &self.fcd, "a SUMO FCD .xml path with traffic = fcd")?;
+            }
+        }
+        if self.protocol == ProtocolKind::Drl {
+            need(
+                "model",
+                &self.model,
+                "a model blob path with protocol = drl",
+            )?;
+        }
+        self.etsi.validate().map_err(|e| match e {
+            crate::protocols::ProtocolError::EtsiParameter {
+                key,
+                value,
+                allowed,
+            } => invalid(&format!("etsi.{key}"), value, allowed),
+            other => invalid("etsi", "", other),
+        })?;
+        let m = &self.metrics;
+        if !(m.eval_radius_m > 0.0 && m.eval_radius_m.is_finite()) {
+            return Err(invalid(
+                "metrics.eval_radius_m",
+                m.eval_radius_m,
+                "a finite number > 0",
+            ));
+        }
+        if !(1..=100).contains(&m.window_ticks) {
+            return Err(invalid("metrics.window_ticks", m.window_ticks, "1..=100"));
+        }
+        if !(m.prr_bin_m > 0.0 && m.prr_range_m >= m.prr_bin_m && m.prr_range_m.is_finite()) {
+            return Err(invalid(
+                "metrics.prr_range_m / prr_bin_m",
+                format!("{} / {}", m.prr_range_m, m.prr_bin_m),
+                "0 < prr_bin_m ≤ prr_range_m, finite",
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,1 +1,0 @@
-//! protocols (being written).

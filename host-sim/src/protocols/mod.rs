@@ -1,0 +1,153 @@
+//! CPM protocols: what each connected vehicle decides to broadcast, tick by tick.
+//!
+//! A protocol is handed exactly what a real OBU knows at a tick ([`ObuView`]): its own state, the
+//! objects its cameras perceive this tick (in its vehicle frame, noisy, with its own track ids),
+//! the BSMs and CPMs it received during the previous tick, and the tick number. It returns the CPM
+//! to broadcast, or `None`. Nothing here sees ground truth.
+//!
+//! - [`periodic::Periodic`] — the paper's baseline (Aoki et al. 2020, §V): a CPM every tick with
+//!   every locally perceived object, whenever it perceives any.
+//! - [`etsi::Etsi`] — the ETSI object-inclusion and generation rules (TR 103 562 V2.1.1 §4.3 /
+//!   TS 103 324 §6.1), optionally with the look-ahead of Thandavarayan et al., IEEE TVT 2020.
+//! - [`drl::Drl`] — the firmware's DQN decision (`civs_firmware::policy`), Transmit or Discard.
+
+pub mod drl;
+pub mod etsi;
+pub mod periodic;
+
+use civs_firmware::config::MAX_OBJECTS;
+use civs_firmware::messages::{Bsm, Cpm, ObjectList, PerceivedObject};
+use serde::{Deserialize, Serialize};
+
+/// Ticks per second at the paper's 100 ms tick.
+pub const TICKS_PER_S: u32 = 10;
+/// Tick length, milliseconds.
+pub const TICK_MS: u32 = 100;
+
+/// Everything a connected vehicle's OBU knows at one tick.
+#[derive(Clone, Copy, Debug)]
+pub struct ObuView<'a> {
+    /// The tick (100 ms) being decided.
+    pub tick: u32,
+    /// The vehicle's own state, exactly as it broadcasts it in its BSM this tick.
+    pub own: Bsm,
+    /// Objects its cameras perceive this tick, in its vehicle frame, at most
+    /// [`MAX_OBJECTS`], nearest first.
+    pub detections: &'a [PerceivedObject],
+    /// BSMs it received during the previous tick.
+    pub received_bsms: &'a [Bsm],
+    /// CPMs it received during the previous tick.
+    pub received_cpms: &'a [Cpm],
+}
+
+/// A CPM protocol, one instance per connected vehicle (it keeps that vehicle's memory).
+pub trait Protocol: Send {
+    /// Decide this tick's CPM: `Some` to broadcast it, `None` to send nothing.
+    fn decide(&mut self, view: &ObuView<'_>) -> Option<Cpm>;
+}
+
+/// Which protocol a run uses (`--protocol`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ProtocolKind {
+    /// The paper's baseline: a CPM every 100 ms with every perceived object.
+    Periodic,
+    /// ETSI TS 103 324 object-inclusion rules, generation period 100–1000 ms.
+    Etsi,
+    /// ETSI rules plus look-ahead (Thandavarayan et al., IEEE TVT 2020).
+    EtsiLookahead,
+    /// The firmware's DQN decision with the model blob given by `--model`.
+    Drl,
+}
+
+impl ProtocolKind {
+    /// The name used on the command line and in `metrics.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ProtocolKind::Periodic => "periodic",
+            ProtocolKind::Etsi => "etsi",
+            ProtocolKind::EtsiLookahead => "etsi-lookahead",
+            ProtocolKind::Drl => "drl",
+        }
+    }
+}
+
+/// When the sensor-information container goes into a CPM: in the first CPM and then whenever
+/// at least one second has passed since it was last included (ETSI TS 103 324 §6.1.3; the
+/// once-a-second size model of `DESIGN.md` §1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SensorInfoClock {
+    last_included: Option<u32>,
+}
+
+impl SensorInfoClock {
+    /// Whether a CPM generated at `tick` carries the container; records it if so.
+    pub fn take(&mut self, tick: u32) -> bool {
+        let due = match self.last_included {
+            None => true,
+            Some(last) => tick.saturating_sub(last) >= TICKS_PER_S,
+        };
+        if due {
+            self.last_included = Some(tick);
+        }
+        due
+    }
+}
+
+/// A CPM from `view.own` carrying `objects` (at most [`MAX_OBJECTS`]; extra ones are dropped,
+/// which cannot happen with a view built by the simulator).
+pub fn build_cpm<'a>(
+    view: &ObuView<'_>,
+    sensor_info: bool,
+    objects: impl IntoIterator<Item = &'a PerceivedObject>,
+) -> Cpm {
+    let mut list = ObjectList::new();
+    for object in objects.into_iter().take(MAX_OBJECTS) {
+        // Cannot fail: `take(MAX_OBJECTS)` bounds the count by the capacity.
+        let _ = list.push(*object);
+    }
+    Cpm {
+        station: view.own.station,
+        tick: view.tick,
+        pose: view.own.pose,
+        speed: view.own.speed,
+        sensor_info,
+        objects: list,
+    }
+}
+
+/// Why a protocol could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum ProtocolError {
+    /// An ETSI parameter is outside its allowed range.
+    #[error("etsi.{key} = {value}: allowed {allowed}")]
+    EtsiParameter {
+        /// The key under `[etsi]`.
+        key: &'static str,
+        /// The value given.
+        value: String,
+        /// The allowed range.
+        allowed: &'static str,
+    },
+    /// `--protocol drl` without `--model`.
+    #[error(
+        "protocol drl needs a model blob: pass --model FILE (or `model = \"FILE\"` in the config)"
+    )]
+    MissingModel,
+    /// The model blob could not be read.
+    #[error("cannot read model blob {path}: {source}")]
+    ModelUnreadable {
+        /// Path given.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The firmware refused the model blob.
+    #[error("model blob {path} refused by the firmware: {reason}")]
+    ModelRefused {
+        /// Path given.
+        path: String,
+        /// The firmware's error, formatted.
+        reason: String,
+    },
+}
