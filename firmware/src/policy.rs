@@ -202,7 +202,7 @@ pub fn assemble_cpm(inputs: &TickInputs<'_>) -> Cpm {
         tick: inputs.tick,
         pose: ego.pose,
         speed: ego.speed,
-        sensor_info: inputs.tick % SENSOR_INFO_PERIOD_TICKS == 0,
+        sensor_info: inputs.tick.is_multiple_of(SENSOR_INFO_PERIOD_TICKS),
         objects: nearest_objects(inputs.detections),
     }
 }
