@@ -1,1 +1,0 @@
-//! sumo (being written).

@@ -1,0 +1,243 @@
+//! Random trips for a SUMO network, written by us with a seeded RNG (no Python needed).
+//!
+//! Each road user gets one trip that stays in the network for the whole run: it starts on a
+//! random edge its class may use and visits further random edges (`via`) until the straight-line
+//! distances between the visited edges' midpoints add up to `duration_s ×` its class's
+//! [`GeneratedType::cruise_mps`] (real routes are longer and real speeds lower, so it rarely
+//! arrives early), at most [`MAX_WAYPOINTS`]. Departures follow one another every
+//! `depart_interval_s` in a seeded random order of classes, at a random free position
+//! (`departPos="random_free"`, best lane). Persons walk from edge to edge (`<walk>` chains).
+//! Trips SUMO cannot route (disconnected parts of a network) are dropped by SUMO
+//! (`--ignore-route-errors`), with a warning on its stderr.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use quick_xml::escape::escape;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::net::{EdgeInfo, NetInfo, TripClass};
+use super::SumoError;
+
+/// Most `via` edges of one trip.
+pub const MAX_WAYPOINTS: usize = 100;
+
+/// A vehicle type our generated trips define.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeneratedType {
+    /// `vType` id.
+    pub id: &'static str,
+    /// SUMO vClass.
+    pub vclass: &'static str,
+    /// Length, metres.
+    pub length_m: f64,
+    /// Width, metres.
+    pub width_m: f64,
+    /// Height, metres.
+    pub height_m: f64,
+    /// Speed used to size the trip, m/s.
+    pub cruise_mps: f64,
+    /// Edge permission class.
+    pub class: TripClass,
+}
+
+/// Our types: the paper's connected car (4.54 m × 1.76 m × 1.47 m) and SUMO's default sizes of
+/// the others.
+pub const GENERATED_TYPES: [GeneratedType; 5] = [
+    GeneratedType {
+        id: "civs_connected",
+        vclass: "passenger",
+        length_m: 4.54,
+        width_m: 1.76,
+        height_m: 1.47,
+        cruise_mps: 13.89,
+        class: TripClass::Passenger,
+    },
+    GeneratedType {
+        id: "civs_bus",
+        vclass: "bus",
+        length_m: 12.0,
+        width_m: 2.5,
+        height_m: 3.4,
+        cruise_mps: 13.89,
+        class: TripClass::Bus,
+    },
+    GeneratedType {
+        id: "civs_truck",
+        vclass: "truck",
+        length_m: 7.1,
+        width_m: 2.4,
+        height_m: 2.4,
+        cruise_mps: 13.89,
+        class: TripClass::Truck,
+    },
+    GeneratedType {
+        id: "civs_bicycle",
+        vclass: "bicycle",
+        length_m: 1.6,
+        width_m: 0.65,
+        height_m: 1.7,
+        cruise_mps: 5.5,
+        class: TripClass::Bicycle,
+    },
+    GeneratedType {
+        id: "civs_pedestrian",
+        vclass: "pedestrian",
+        length_m: 0.215,
+        width_m: 0.478,
+        height_m: 1.75,
+        cruise_mps: 1.39,
+        class: TripClass::Pedestrian,
+    },
+];
+
+/// How many road users of each class to generate, and for how long they must stay.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TripSpec {
+    /// Connected cars (`passenger`).
+    pub connected: usize,
+    /// Buses.
+    pub buses: usize,
+    /// Trucks.
+    pub trucks: usize,
+    /// Bicycles.
+    pub bicycles: usize,
+    /// Pedestrians.
+    pub pedestrians: usize,
+    /// Run length the trips must cover, seconds.
+    pub duration_s: f64,
+    /// Time between consecutive departures, seconds.
+    pub depart_interval_s: f64,
+}
+
+impl Default for TripSpec {
+    /// 100 connected cars, nobody else, 160 s (the paper's scenario length), a departure every
+    /// 0.1 s.
+    fn default() -> Self {
+        TripSpec {
+            connected: 100,
+            buses: 0,
+            trucks: 0,
+            bicycles: 0,
+            pedestrians: 0,
+            duration_s: 160.0,
+            depart_interval_s: 0.1,
+        }
+    }
+}
+
+/// Write random trips for `net` to `out` (a SUMO route file).
+pub fn write_random_trips(
+    net: &NetInfo,
+    spec: &TripSpec,
+    seed: u64,
+    out: &Path,
+) -> Result<(), SumoError> {
+    let text = random_trips(net, spec, seed, out)?;
+    std::fs::write(out, text).map_err(|source| SumoError::Write {
+        path: out.to_path_buf(),
+        source,
+    })
+}
+
+/// The route-file text of [`write_random_trips`]; `out` only names the file in errors.
+pub fn random_trips(
+    net: &NetInfo,
+    spec: &TripSpec,
+    seed: u64,
+    out: &Path,
+) -> Result<String, SumoError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let counts = [
+        spec.connected,
+        spec.buses,
+        spec.trucks,
+        spec.bicycles,
+        spec.pedestrians,
+    ];
+    let mut order: Vec<usize> = counts
+        .iter()
+        .enumerate()
+        .flat_map(|(t, &n)| std::iter::repeat_n(t, n))
+        .collect();
+    order.shuffle(&mut rng);
+    let mut text = String::from("<routes>\n");
+    for t in GENERATED_TYPES {
+        let _ = writeln!(
+            text,
+            "    <vType id=\"{}\" vClass=\"{}\" length=\"{}\" width=\"{}\" height=\"{}\"/>",
+            t.id, t.vclass, t.length_m, t.width_m, t.height_m
+        );
+    }
+    let mut serial = [0usize; 5];
+    for (i, &t) in order.iter().enumerate() {
+        let ty = GENERATED_TYPES[t];
+        let usable: Vec<&EdgeInfo> = net.edges.iter().filter(|e| e.allows(ty.class)).collect();
+        if usable.len() < 2 {
+            return Err(SumoError::Net {
+                path: out.to_path_buf(),
+                detail: format!(
+                    "fewer than two edges admit vClass `{}`, cannot generate its trips",
+                    ty.vclass
+                ),
+            });
+        }
+        let edges = waypoints(&usable, spec.duration_s * ty.cruise_mps, &mut rng);
+        let depart = i as f64 * spec.depart_interval_s;
+        let id = format!("{}{}", &ty.id[5..], serial[t]);
+        serial[t] += 1;
+        if ty.class == TripClass::Pedestrian {
+            let _ = writeln!(
+                text,
+                "    <person id=\"{id}\" type=\"{}\" depart=\"{depart:.2}\" departPos=\"random\">",
+                ty.id
+            );
+            for w in edges.windows(2) {
+                let _ = writeln!(
+                    text,
+                    "        <walk from=\"{}\" to=\"{}\"/>",
+                    escape(w[0]),
+                    escape(w[1])
+                );
+            }
+            text.push_str("    </person>\n");
+        } else {
+            let via: Vec<String> = edges[1..edges.len() - 1]
+                .iter()
+                .map(|e| escape(*e).into_owned())
+                .collect();
+            let _ = writeln!(
+                text,
+                "    <trip id=\"{id}\" type=\"{}\" depart=\"{depart:.2}\" departLane=\"best\" departPos=\"random_free\" from=\"{}\" to=\"{}\"{}/>",
+                ty.id,
+                escape(edges[0]),
+                escape(edges[edges.len() - 1]),
+                if via.is_empty() { String::new() } else { format!(" via=\"{}\"", via.join(" ")) }
+            );
+        }
+    }
+    text.push_str("</routes>\n");
+    Ok(text)
+}
+
+/// Random edges, consecutive ones distinct, until their midpoints are `distance_m` apart in sum.
+fn waypoints<'a>(usable: &[&'a EdgeInfo], distance_m: f64, rng: &mut impl Rng) -> Vec<&'a str> {
+    let mut chosen = vec![usable[rng.gen_range(0..usable.len())]];
+    let mut covered = 0.0;
+    while chosen.len() < 2 || (covered < distance_m && chosen.len() < MAX_WAYPOINTS + 2) {
+        let next = usable[rng.gen_range(0..usable.len())];
+        let last = chosen[chosen.len() - 1];
+        if next.id == last.id {
+            continue;
+        }
+        let (dx, dy) = (
+            next.midpoint.0 - last.midpoint.0,
+            next.midpoint.1 - last.midpoint.1,
+        );
+        covered += f64::from((dx * dx + dy * dy).sqrt());
+        chosen.push(next);
+    }
+    chosen.into_iter().map(|e| e.id.as_str()).collect()
+}
