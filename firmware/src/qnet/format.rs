@@ -55,6 +55,9 @@ pub const ACTIVATION_COUNT: usize = LAYER_COUNT;
 pub const ACTIVATION_RECORD_LEN: usize = 8;
 /// Length of the fixed header; the int8 section follows it.
 pub const HEADER_LEN: usize = OFF_ACTIVATIONS + ACTIVATION_COUNT * ACTIVATION_RECORD_LEN;
+/// Largest |bias| a blob may hold: with at most 896 taps of |w · (x − z)| ≤ 128 · 255 the int32
+/// accumulator then stays below 2^30 + 2^25 < 2^31.
+pub const MAX_ABS_BIAS: i32 = 1 << 30;
 /// Length of the trailing CRC-32.
 pub const CRC_LEN: usize = 4;
 

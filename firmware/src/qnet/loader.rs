@@ -4,15 +4,11 @@
 use super::arch::{LayerShape, LAYERS, LAYER_COUNT};
 use super::error::{BlobError, QuantIssue};
 use super::float::FloatLayer;
-use super::format::{self, Span};
+use super::format::{self, Span, MAX_ABS_BIAS};
 use super::int8::{le_f32, le_i32, Int8Layer};
 use super::TensorQuant;
 use crate::config::{CELLS, PLANES, WINDOW};
 use crate::crc::crc32;
-
-/// Largest |bias| accepted: with at most 896 taps of |w·(x − z)| ≤ 128 · 255 the accumulator
-/// stays below 2^30 + 2^25 < 2^31.
-pub(crate) const MAX_ABS_BIAS: i32 = 1 << 30;
 
 /// Everything the loader extracts; the [`super::Plan`] is built from it.
 pub(crate) struct Loaded<'a> {

@@ -1,0 +1,138 @@
+//! `civs-model`: the model tooling's command line.
+//!
+//! - `civs-model random-blob --seed N --out PATH [--no-float]`: a blob from seeded RANDOM
+//!   weights, for tests and bring-up only;
+//! - `civs-model inspect PATH`: print a blob's header and validate it (exit code 1 if invalid).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use civs_firmware::qnet::arch::{LayerKind, LAYERS, TOTAL_MACS};
+use civs_firmware::qnet::{format, Plan};
+use clap::{Parser, Subcommand};
+
+/// Model tooling of CIVS-OBU: the firmware's int8 DQN blobs.
+#[derive(Parser, Debug)]
+#[command(name = "civs-model", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Write a model blob from seeded RANDOM weights. FOR TESTS AND BRING-UP ONLY: its decisions
+    /// mean nothing; never use it for results.
+    ///
+    /// The weights are He-initialised from the seed, quantised to int8 with activation ranges
+    /// calibrated on random valid states drawn from the same seed; the same seed always gives
+    /// the same bytes.
+    RandomBlob {
+        /// Seed of the weights and of the calibration states.
+        #[arg(long)]
+        seed: u64,
+        /// Where to write the blob.
+        #[arg(long)]
+        out: PathBuf,
+        /// Leave out the f32 section (the firmware's f32 path then refuses to run).
+        #[arg(long)]
+        no_float: bool,
+        /// Random valid states used to calibrate the activation ranges.
+        #[arg(long, default_value_t = 256)]
+        calibration_states: usize,
+    },
+    /// Print a model blob's header and validate it; exit code 1 with the loader's error if it is
+    /// not a valid blob for this firmware.
+    Inspect {
+        /// The blob file.
+        path: PathBuf,
+    },
+}
+
+fn random_blob(seed: u64, out: &PathBuf, no_float: bool, states: usize) -> anyhow::Result<()> {
+    eprintln!(
+        "WARNING: RANDOM WEIGHTS (seed {seed}) - for tests and bring-up only, never for results"
+    );
+    let blob =
+        civs_model::random_blob(seed, states, !no_float).context("quantising the random model")?;
+    std::fs::write(out, &blob).with_context(|| format!("writing {}", out.display()))?;
+    println!(
+        "wrote {} ({} bytes, {}) from RANDOM weights, seed {seed}: for tests and bring-up only",
+        out.display(),
+        blob.len(),
+        if no_float { "int8 only" } else { "int8 + f32" },
+    );
+    Ok(())
+}
+
+fn inspect(path: &PathBuf) -> anyhow::Result<ExitCode> {
+    let blob = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let plan = match Plan::from_blob(&blob) {
+        Ok(plan) => plan,
+        Err(e) => {
+            eprintln!("{}: invalid model blob: {e}", path.display());
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let h = plan.header();
+    println!("{}: valid CIVS model blob", path.display());
+    println!("  magic     {:?}", String::from_utf8_lossy(&format::MAGIC));
+    println!("  version   {}", h.version);
+    println!(
+        "  flags     {:#06x} ({})",
+        h.flags,
+        if plan.has_float() {
+            "int8 + f32"
+        } else {
+            "int8 only"
+        }
+    );
+    println!("  length    {} bytes", h.len);
+    println!("  crc32     {:#010x}", h.crc);
+    println!("  layers (int8 MACs per forward, padded taps included: {TOTAL_MACS})");
+    for (shape, a) in LAYERS.iter().zip(h.activations.iter()) {
+        let kind = match shape.kind {
+            LayerKind::Conv => format!(
+                "conv {}@{}x{} stride {} pad {}",
+                shape.out_channels, shape.kernel_h, shape.kernel_w, shape.stride, shape.pad
+            ),
+            LayerKind::Dense => format!("dense {} <- {}", shape.out_channels, shape.in_channels),
+        };
+        println!(
+            "    {:<6} {:<28} in {}x{}x{} (scale {:.6e}, zp {:>4}) -> out {}x{}x{}{}",
+            shape.name,
+            kind,
+            shape.in_channels,
+            shape.in_h,
+            shape.in_w,
+            a.scale,
+            a.zero_point,
+            shape.out_channels,
+            shape.out_h,
+            shape.out_w,
+            if shape.relu {
+                ", ReLU"
+            } else {
+                ", int32 accumulators"
+            },
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> anyhow::Result<ExitCode> {
+    let cli = Cli::parse();
+    match &cli.command {
+        Command::RandomBlob {
+            seed,
+            out,
+            no_float,
+            calibration_states,
+        } => {
+            random_blob(*seed, out, *no_float, *calibration_states)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Inspect { path } => inspect(path),
+    }
+}
