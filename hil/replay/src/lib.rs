@@ -9,6 +9,7 @@
 #![warn(missing_docs)]
 
 pub mod record;
+pub mod replay;
 
 /// A source of "instructions executed so far" for per-stage costs.
 pub trait Meter {
