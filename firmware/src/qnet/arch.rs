@@ -213,4 +213,5 @@ const _: () = {
     assert!(FC2.input_len() == FC1.output_len());
     assert!(ACTIONS == 2);
     assert!(MAX_TAPS == 896);
+    assert!(TOTAL_MACS == 1_618_944);
 };

@@ -1,7 +1,8 @@
 //! The int8 kernels: convolution and dense layers on int8 activations with int32 accumulators.
 //!
 //! One output value is `acc = bias + Σ w · (x − z_in)` over the taps inside the input (padded taps
-//! hold the input zero point, so they add nothing and are left out), then requantised by
+//! stand for the input zero point, so the im2col patch holds 0 there and they add nothing), then
+//! requantised by
 //! [`requantize_relu`]. Integer sums are exact, so the order of the taps cannot change a bit.
 
 use super::arch::LayerShape;
