@@ -9,9 +9,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::channel::ChannelConfig;
 use crate::metrics::MetricsConfig;
 use crate::protocols::etsi::EtsiConfig;
 use crate::protocols::ProtocolKind;
+use crate::sensors::CameraConfig;
 
 /// Where road-user states come from (`--traffic`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -66,6 +68,10 @@ pub struct RunConfig {
     pub fcd: Option<PathBuf>,
     /// Model blob of the firmware's DQN, for `protocol = "drl"`.
     pub model: Option<PathBuf>,
+    /// The roof cameras and their detector (`[sensors]`).
+    pub sensors: CameraConfig,
+    /// The V2X channel.
+    pub channel: ChannelConfig,
     /// The ETSI generation rules (for `etsi` and `etsi-lookahead`).
     pub etsi: EtsiConfig,
     /// The metric definitions' parameters.
@@ -86,6 +92,8 @@ impl Default for RunConfig {
             routes: None,
             fcd: None,
             model: None,
+            sensors: CameraConfig::default(),
+            channel: ChannelConfig::default(),
             etsi: EtsiConfig::default(),
             metrics: MetricsConfig::default(),
         }
@@ -122,6 +130,9 @@ pub enum ConfigError {
         /// What is allowed.
         allowed: String,
     },
+    /// A section's own check failed; the message names the key and the allowed values.
+    #[error("{0}")]
+    Section(String),
     /// The configuration could not be written.
     #[error("cannot serialise the configuration: {0}")]
     Serialise(String),
@@ -206,8 +217,15 @@ impl RunConfig {
                 value,
                 allowed,
             } => invalid(&format!("etsi.{key}"), value, allowed),
-            other => invalid("etsi", "", other),
+            other => ConfigError::Section(other.to_string()),
         })?;
+        // Their messages name the key (`sensors.…`, `channel.…`) and the allowed values.
+        self.sensors
+            .validate()
+            .map_err(|e| ConfigError::Section(e.to_string()))?;
+        self.channel
+            .validate()
+            .map_err(|e| ConfigError::Section(e.to_string()))?;
         let m = &self.metrics;
         if !(m.eval_radius_m > 0.0 && m.eval_radius_m.is_finite()) {
             return Err(invalid(

@@ -1,2 +1,65 @@
-//! The paper's DQN decision through the firmware itself (being wired: waits for
-//! `civs_firmware::policy`).
+//! The paper's DQN decision (Aoki et al. 2020, §III) through the firmware itself: each connected
+//! vehicle runs its own `civs_firmware::policy::Decision` (state window, circular projection,
+//! network load ψ, int8 Q-network) on exactly what a real OBU is handed each tick — its
+//! detections, the BSMs and CPMs it received, the tick — and broadcasts the CPM the firmware
+//! assembles when the action is Transmit.
+
+use civs_firmware::config::ObuConfig;
+use civs_firmware::messages::Cpm;
+use civs_firmware::policy::{Decision, TickInputs};
+use civs_firmware::qnet::Plan;
+
+use super::{ObuView, Protocol, ProtocolError};
+
+/// A model blob read from a file and validated once; every vehicle's decision borrows it.
+#[derive(Clone, Copy)]
+pub struct Model<'a> {
+    plan: Plan<'a>,
+}
+
+impl<'a> Model<'a> {
+    /// Validate `blob` (read from `path`, which only names it in errors).
+    pub fn from_blob(blob: &'a [u8], path: &str) -> Result<Self, ProtocolError> {
+        let plan = Plan::from_blob(blob).map_err(|e| ProtocolError::ModelRefused {
+            path: path.into(),
+            reason: e.to_string(),
+        })?;
+        Ok(Model { plan })
+    }
+}
+
+/// Read a model blob file.
+pub fn read_blob(path: &std::path::Path) -> Result<Vec<u8>, ProtocolError> {
+    std::fs::read(path).map_err(|source| ProtocolError::ModelUnreadable {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// One vehicle's firmware decision.
+pub struct Drl<'a> {
+    // Boxed: the window, input tensor and arena are tens of kilobytes.
+    decision: Box<Decision<'a>>,
+}
+
+impl<'a> Drl<'a> {
+    /// A fresh decision maker (empty window) on `model`.
+    pub fn new(config: ObuConfig, model: Model<'a>) -> Self {
+        Drl {
+            decision: Box::new(Decision::new(config, model.plan)),
+        }
+    }
+}
+
+impl Protocol for Drl<'_> {
+    fn decide(&mut self, view: &ObuView<'_>) -> Option<Cpm> {
+        let inputs = TickInputs {
+            tick: view.tick,
+            ego: view.own,
+            detections: view.detections,
+            bsms: view.received_bsms,
+            cpms: view.received_cpms,
+        };
+        self.decision.tick(&inputs).cpm
+    }
+}

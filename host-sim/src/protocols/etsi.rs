@@ -73,7 +73,7 @@ impl EtsiConfig {
             allowed,
         };
         let p = self.generation_period_ms;
-        if !(100..=1000).contains(&p) || p % TICK_MS != 0 {
+        if !(100..=1000).contains(&p) || !p.is_multiple_of(TICK_MS) {
             return Err(bad(
                 "generation_period_ms",
                 p.to_string(),
@@ -81,7 +81,7 @@ impl EtsiConfig {
             ));
         }
         let m = self.max_period_ms;
-        if m < p || m % TICK_MS != 0 {
+        if m < p || !m.is_multiple_of(TICK_MS) {
             return Err(bad(
                 "max_period_ms",
                 m.to_string(),
@@ -200,6 +200,10 @@ impl Etsi {
 }
 
 impl Protocol for Etsi {
+    fn reads_received_messages(&self) -> bool {
+        false
+    }
+
     fn decide(&mut self, view: &ObuView<'_>) -> Option<Cpm> {
         let period_ticks = self.config.generation_period_ms / TICK_MS;
         let t = view.tick;

@@ -44,6 +44,13 @@ pub struct ObuView<'a> {
 pub trait Protocol: Send {
     /// Decide this tick's CPM: `Some` to broadcast it, `None` to send nothing.
     fn decide(&mut self, view: &ObuView<'_>) -> Option<Cpm>;
+
+    /// Whether it reads `received_bsms` / `received_cpms`. When `false` the simulator may hand
+    /// it empty lists and save copying every received CPM (a CPM is kilobytes, and a vehicle
+    /// receives hundreds per tick in dense traffic); what it receives is measured all the same.
+    fn reads_received_messages(&self) -> bool {
+        true
+    }
 }
 
 /// Which protocol a run uses (`--protocol`).

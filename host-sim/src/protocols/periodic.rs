@@ -19,6 +19,10 @@ impl Periodic {
 }
 
 impl Protocol for Periodic {
+    fn reads_received_messages(&self) -> bool {
+        false
+    }
+
     fn decide(&mut self, view: &ObuView<'_>) -> Option<Cpm> {
         if view.detections.is_empty() {
             return None;

@@ -1,0 +1,407 @@
+//! The simulation loop: one 100 ms tick at a time.
+//!
+//! 1. the traffic source steps (any [`TrafficSource`]: built-in, SUMO, FCD);
+//! 2. the sensing world indexes the tick's road users;
+//! 3. every connected vehicle senses (in parallel; its RNG is a function of (seed, tick, vehicle)
+//!    only, [`sensing_rng`], so the result does not depend on threads);
+//! 4. every connected vehicle's protocol decides on what its OBU knows (in parallel, each with its
+//!    own memory): its detections, the BSMs and CPMs delivered to it in the previous tick;
+//! 5. the channel carries a BSM from every connected vehicle and the CPMs (draws counter-based);
+//! 6. deliveries become the receivers' messages of the next tick, and the metrics account the tick.
+//!
+//! A vehicle that leaves the traffic drops out: its protocol memory, inbox and knowledge go.
+
+mod output;
+mod scenario;
+
+pub use output::{write_outputs, OutputError, RunReport};
+pub use scenario::{build_world, World};
+
+use std::collections::HashMap;
+
+use civs_firmware::config::{ObuConfig, MAX_OBJECTS};
+use civs_firmware::congestion;
+use civs_firmware::messages::{Bsm, Cpm};
+use rayon::prelude::*;
+
+use crate::channel::{Channel, MessageKind, Station, Transmission};
+use crate::config::RunConfig;
+use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
+use crate::protocols::drl::{Drl, Model};
+use crate::protocols::etsi::Etsi;
+use crate::protocols::periodic::Periodic;
+use crate::protocols::{ObuView, Protocol, ProtocolError, ProtocolKind};
+use crate::sensors::{sensing_rng, CameraConfig, Detection, SensingWorld, Truth};
+use crate::world::{Agent, AgentKind, Map, TrafficError, TrafficSource};
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The configuration was refused.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    /// A protocol could not be built (bad ETSI parameter, unreadable or refused model).
+    #[error(transparent)]
+    Protocol(#[from] ProtocolError),
+    /// The map or traffic source could not be built.
+    #[error("{0}")]
+    World(String),
+    /// A traffic source is not available in this build.
+    #[error("--traffic {kind} is not available: {why}")]
+    NotAvailable {
+        /// The traffic kind.
+        kind: &'static str,
+        /// Why.
+        why: String,
+    },
+    /// The traffic source failed during the run.
+    #[error("traffic failed at tick {tick}: {source}")]
+    Traffic {
+        /// The tick.
+        tick: u32,
+        /// The source's error.
+        source: TrafficError,
+    },
+    /// The channel refused its configuration.
+    #[error("{0}")]
+    Channel(String),
+}
+
+/// Builds one vehicle's protocol instance.
+#[derive(Clone)]
+pub enum ProtocolFactory<'a> {
+    /// The paper's baseline.
+    Periodic,
+    /// ETSI rules (with look-ahead when the flag is set).
+    Etsi(crate::protocols::etsi::EtsiConfig, bool),
+    /// The firmware's DQN on a validated model.
+    Drl(ObuConfig, Box<Model<'a>>),
+}
+
+impl<'a> ProtocolFactory<'a> {
+    /// The factory for `kind`; `model` is needed for [`ProtocolKind::Drl`] only.
+    pub fn new(
+        kind: ProtocolKind,
+        config: &RunConfig,
+        obu: ObuConfig,
+        model: Option<Model<'a>>,
+    ) -> Result<Self, ProtocolError> {
+        Ok(match kind {
+            ProtocolKind::Periodic => ProtocolFactory::Periodic,
+            ProtocolKind::Etsi | ProtocolKind::EtsiLookahead => {
+                config.etsi.validate()?;
+                ProtocolFactory::Etsi(config.etsi, kind == ProtocolKind::EtsiLookahead)
+            }
+            ProtocolKind::Drl => {
+                ProtocolFactory::Drl(obu, Box::new(model.ok_or(ProtocolError::MissingModel)?))
+            }
+        })
+    }
+
+    fn make(&self) -> Box<dyn Protocol + 'a> {
+        match self {
+            ProtocolFactory::Periodic => Box::new(Periodic::new()),
+            ProtocolFactory::Etsi(config, lookahead) => match Etsi::new(*config, *lookahead) {
+                Ok(p) => Box::new(p),
+                // Validated in `new`; keep a working protocol rather than panic.
+                Err(_) => Box::new(Periodic::new()),
+            },
+            ProtocolFactory::Drl(obu, model) => Box::new(Drl::new(*obu, **model)),
+        }
+    }
+}
+
+/// One connected vehicle's state between ticks.
+struct Vehicle<'a> {
+    id: u32,
+    protocol: Box<dyn Protocol + 'a>,
+    /// Messages delivered to it last tick (filled only if the protocol reads them).
+    bsms: Vec<Bsm>,
+    cpms: Vec<Cpm>,
+    /// Bits it received last tick from other stations (for ψ).
+    received_bits: u64,
+}
+
+/// A running simulation.
+pub struct Simulation<'a> {
+    traffic: Box<dyn TrafficSource + 'a>,
+    sensing: SensingWorld,
+    cameras: CameraConfig,
+    channel: Channel,
+    obu: ObuConfig,
+    factory: ProtocolFactory<'a>,
+    vehicles: Vec<Vehicle<'a>>,
+    metrics: Metrics,
+    seed: u64,
+    tick: u32,
+}
+
+/// What one vehicle did this tick.
+struct Decided {
+    detections: Vec<Detection>,
+    cpm: Option<Cpm>,
+    psi: u8,
+}
+
+impl<'a> Simulation<'a> {
+    /// A simulation of `traffic` on `map` with the run's sensing, channel and metric settings.
+    pub fn new(
+        map: &Map,
+        traffic: Box<dyn TrafficSource + 'a>,
+        config: &RunConfig,
+        factory: ProtocolFactory<'a>,
+    ) -> Result<Self, SimError> {
+        let channel = Channel::new(config.channel, config.seed)
+            .map_err(|e| SimError::Channel(e.to_string()))?;
+        let obu = ObuConfig {
+            gamma_bps: config.channel.gamma_bps,
+            tau_s: config.channel.tau_s,
+            ..ObuConfig::PAPER
+        };
+        Ok(Simulation {
+            traffic,
+            sensing: SensingWorld::new(map),
+            cameras: config.sensors.clone(),
+            channel,
+            obu,
+            factory,
+            vehicles: Vec::new(),
+            metrics: Metrics::new(config.metrics),
+            seed: config.seed,
+            tick: 0,
+        })
+    }
+
+    /// The traffic source's description.
+    pub fn traffic_description(&self) -> String {
+        self.traffic.describe()
+    }
+
+    /// The metrics so far.
+    pub fn metrics(&self) -> &Metrics {
+        &self.metrics
+    }
+
+    /// Ticks simulated so far.
+    pub fn ticks_done(&self) -> u32 {
+        self.tick
+    }
+
+    /// Simulate one tick. `Ok(None)` when the traffic source ended (end of an FCD trace).
+    pub fn step(&mut self) -> Result<Option<TickRow>, SimError> {
+        let t = self.tick;
+        let agents: Vec<Agent> = match self.traffic.step(0.1) {
+            Ok(agents) => agents.to_vec(),
+            Err(TrafficError::Ended { .. }) => return Ok(None),
+            Err(source) => return Err(SimError::Traffic { tick: t, source }),
+        };
+        self.sensing.update(&agents);
+        let connected: Vec<&Agent> = agents
+            .iter()
+            .filter(|a| a.kind == AgentKind::ConnectedCar)
+            .collect();
+        self.align_vehicles(&connected);
+
+        let (sensing, cameras, obu, seed) = (&self.sensing, &self.cameras, &self.obu, self.seed);
+        let decided: Vec<Decided> = self
+            .vehicles
+            .par_iter_mut()
+            .zip(connected.par_iter())
+            .map(|(vehicle, ego)| {
+                let mut rng = sensing_rng(seed, t, ego.id);
+                let mut detections = sensing.sense(ego, cameras, &mut rng);
+                // Nearest first, at most what a CPM can carry (stable: equal distances keep order).
+                detections.sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m));
+                detections.truncate(MAX_OBJECTS);
+                let objects: Vec<_> = detections.iter().map(|d| d.object).collect();
+                let view = ObuView {
+                    tick: t,
+                    own: own_bsm(ego, t),
+                    detections: &objects,
+                    received_bsms: &vehicle.bsms,
+                    received_cpms: &vehicle.cpms,
+                };
+                let cpm = vehicle.protocol.decide(&view);
+                let psi = psi_level(obu, vehicle.received_bits);
+                Decided {
+                    detections,
+                    cpm,
+                    psi,
+                }
+            })
+            .collect();
+
+        // Every connected vehicle's BSM, then the CPMs, in vehicle order.
+        let mut tx: Vec<Transmission> = Vec::with_capacity(connected.len() * 2);
+        let mut tx_cpm: Vec<Option<usize>> = Vec::with_capacity(connected.len() * 2);
+        let mut cpms: Vec<SentCpm> = Vec::new();
+        let bsm_bits = self.obu.bsm_bytes * 8;
+        for (ego, d) in connected.iter().zip(&decided) {
+            let position = (ego.pose.x, ego.pose.y);
+            tx.push(Transmission {
+                sender: ego.id,
+                position,
+                kind: MessageKind::Bsm,
+                bits: bsm_bits,
+            });
+            tx_cpm.push(None);
+            if let Some(cpm) = &d.cpm {
+                let bytes = cpm.size_bytes(&self.obu);
+                tx.push(Transmission {
+                    sender: ego.id,
+                    position,
+                    kind: MessageKind::Cpm,
+                    bits: bytes * 8,
+                });
+                tx_cpm.push(Some(cpms.len()));
+                cpms.push(SentCpm {
+                    sender: ego.id,
+                    bytes,
+                    objects: cpm.objects.len() as u32,
+                    agents: truth_of(cpm, &d.detections),
+                });
+            }
+        }
+        let stations: Vec<Station> = connected
+            .iter()
+            .map(|a| Station {
+                id: a.id,
+                position: (a.pose.x, a.pose.y),
+            })
+            .collect();
+        let outcome = self.channel.tick(t, &tx, &stations);
+
+        // Deliveries: receptions for the metrics, inboxes for the next tick.
+        let index_of: HashMap<u32, usize> = connected
+            .iter()
+            .enumerate()
+            .map(|(i, a)| (a.id, i))
+            .collect();
+        for v in &mut self.vehicles {
+            v.bsms.clear();
+            v.cpms.clear();
+            v.received_bits = 0;
+        }
+        let (mut cpm_receptions, mut bsm_receptions) = (Vec::new(), Vec::new());
+        for delivery in &outcome.deliveries {
+            let Some(message) = tx.get(delivery.tx_index) else {
+                continue;
+            };
+            let reception = Reception {
+                index: tx_cpm
+                    .get(delivery.tx_index)
+                    .copied()
+                    .flatten()
+                    .unwrap_or(0),
+                sender: message.sender,
+                receiver: delivery.receiver,
+                distance_m: delivery.distance_m,
+                delivered: delivery.delivered,
+            };
+            if message.kind == MessageKind::Cpm {
+                cpm_receptions.push(reception);
+            } else {
+                bsm_receptions.push(reception);
+            }
+            if !delivery.delivered || delivery.receiver == message.sender {
+                continue;
+            }
+            let (Some(&rx), Some(&from)) = (
+                index_of.get(&delivery.receiver),
+                index_of.get(&message.sender),
+            ) else {
+                continue;
+            };
+            let receiver = &mut self.vehicles[rx];
+            receiver.received_bits += u64::from(message.bits);
+            if receiver.protocol.reads_received_messages() {
+                match message.kind {
+                    MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
+                    MessageKind::Cpm => {
+                        if let Some(cpm) = decided[from].cpm.as_ref() {
+                            receiver.cpms.push(cpm.clone());
+                        }
+                    }
+                }
+            }
+        }
+
+        let vehicle_ticks: Vec<VehicleTick> = connected
+            .iter()
+            .zip(&decided)
+            .map(|(ego, d)| VehicleTick {
+                id: ego.id,
+                detected: d
+                    .detections
+                    .iter()
+                    .filter_map(|det| match det.truth {
+                        Truth::Agent(id) => Some(id),
+                        Truth::Obstacle(_) => None,
+                    })
+                    .collect(),
+                psi: d.psi,
+            })
+            .collect();
+        let row = self.metrics.record_tick(&TickInput {
+            tick: t,
+            agents: &agents,
+            vehicles: &vehicle_ticks,
+            cpms: &cpms,
+            cpm_receptions: &cpm_receptions,
+            bsm_receptions: &bsm_receptions,
+            channel_load: outcome.mean_load as f32,
+        });
+        self.tick += 1;
+        Ok(Some(row))
+    }
+
+    /// Make `self.vehicles` line up with this tick's connected vehicles: keep the state of those
+    /// still present, create it for newcomers, drop it for those that left.
+    fn align_vehicles(&mut self, connected: &[&Agent]) {
+        let mut previous: HashMap<u32, Vehicle<'a>> =
+            self.vehicles.drain(..).map(|v| (v.id, v)).collect();
+        for a in connected {
+            let vehicle = previous.remove(&a.id).unwrap_or_else(|| Vehicle {
+                id: a.id,
+                protocol: self.factory.make(),
+                bsms: Vec::new(),
+                cpms: Vec::new(),
+                received_bits: 0,
+            });
+            self.vehicles.push(vehicle);
+        }
+    }
+}
+
+/// A connected vehicle's BSM at tick `t`.
+fn own_bsm(a: &Agent, t: u32) -> Bsm {
+    Bsm {
+        station: a.id,
+        tick: t,
+        pose: a.pose,
+        speed: a.speed,
+        acceleration: a.acceleration,
+    }
+}
+
+/// ψ from the bits received in the previous tick, as the firmware's `congestion::estimate`
+/// computes it from the messages themselves.
+fn psi_level(obu: &ObuConfig, received_bits: u64) -> u8 {
+    if received_bits == 0 {
+        return congestion::NetworkLoad::IDLE.level();
+    }
+    congestion::level_of_share(obu, congestion::channel_share(obu, received_bits)).level()
+}
+
+/// The ground-truth agents behind a CPM's objects: each object's track id is looked up among the
+/// sender's detections of this tick (street furniture left out).
+fn truth_of(cpm: &Cpm, detections: &[Detection]) -> Vec<u32> {
+    cpm.objects
+        .iter()
+        .filter_map(|o| detections.iter().find(|d| d.object.id == o.id))
+        .filter_map(|d| match d.truth {
+            Truth::Agent(id) => Some(id),
+            Truth::Obstacle(_) => None,
+        })
+        .collect()
+}
