@@ -1,1 +1,242 @@
-//! cli (being written).
+//! The `civs` command: `simulate`, `bench sim` and `plot`.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+
+use crate::config::{RunConfig, TrafficKind};
+use crate::protocols::ProtocolKind;
+use crate::sim;
+
+/// CIVS: the connected-vehicle world of Aoki, Higuchi, Altintas (IEEE IV 2020) — maps, traffic,
+/// occluding cameras, the V2X channel, CPM protocols and the paper's metrics.
+#[derive(Debug, Parser)]
+#[command(name = "civs", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate one run and write DIR/metrics.json, DIR/ticks.csv and DIR/config.toml.
+    Simulate(SimulateArgs),
+    /// Measure the simulator's speed.
+    Bench {
+        /// What to measure.
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+    /// Chart the metrics of one or more runs (their output directories) side by side.
+    Plot(PlotArgs),
+}
+
+/// The keys of a run, each overriding the `--config` file (and the file the defaults).
+#[derive(Debug, Clone, Default, Args)]
+pub struct RunArgs {
+    /// TOML file with any of the keys below and the sections [sensors], [channel], [etsi],
+    /// [metrics] (a run's DIR/config.toml is one). Flags override it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Built-in map: town01 (≈394 m × 329 m, 20 junctions) or town02 (≈197 m × 197 m, 16
+    /// junctions) [default: town02]. Ignored with --traffic sumo|fcd (the network brings roads).
+    #[arg(long)]
+    pub map: Option<String>,
+    /// Connected vehicles (density), 1–1000 [default: 200].
+    #[arg(long)]
+    pub vehicles: Option<usize>,
+    /// Simulated time, seconds, in 100 ms ticks [default: 160].
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// CPM protocol [default: periodic].
+    #[arg(long, value_enum)]
+    pub protocol: Option<ProtocolKind>,
+    /// Seed of every random draw (traffic, detection, channel) [default: 1].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Traffic source [default: builtin].
+    #[arg(long, value_enum)]
+    pub traffic: Option<TrafficKind>,
+    /// SUMO network (.net.xml), for --traffic sumo|fcd.
+    #[arg(long, value_name = "FILE")]
+    pub net: Option<PathBuf>,
+    /// SUMO additional file (polygons/POIs used as occluders), optional.
+    #[arg(long, value_name = "FILE")]
+    pub additional: Option<PathBuf>,
+    /// SUMO routes (.rou.xml), for --traffic sumo.
+    #[arg(long, value_name = "FILE")]
+    pub routes: Option<PathBuf>,
+    /// SUMO FCD trace (fcd-export .xml), for --traffic fcd.
+    #[arg(long, value_name = "FILE")]
+    pub fcd: Option<PathBuf>,
+    /// Firmware model blob, for --protocol drl.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+}
+
+impl RunArgs {
+    /// The configuration: the file (or the defaults) with the flags applied, validated.
+    pub fn resolve(&self) -> anyhow::Result<RunConfig> {
+        let mut c = match &self.config {
+            Some(path) => RunConfig::from_file(path)?,
+            None => RunConfig::default(),
+        };
+        if let Some(v) = &self.map {
+            c.map = v.clone();
+        }
+        if let Some(v) = self.vehicles {
+            c.vehicles = v;
+        }
+        if let Some(v) = self.duration {
+            c.duration = v;
+        }
+        if let Some(v) = self.protocol {
+            c.protocol = v;
+        }
+        if let Some(v) = self.seed {
+            c.seed = v;
+        }
+        if let Some(v) = self.traffic {
+            c.traffic = v;
+        }
+        for (flag, slot) in [
+            (&self.net, &mut c.net),
+            (&self.additional, &mut c.additional),
+            (&self.routes, &mut c.routes),
+            (&self.fcd, &mut c.fcd),
+            (&self.model, &mut c.model),
+        ] {
+            if let Some(v) = flag {
+                *slot = Some(v.clone());
+            }
+        }
+        c.validate()?;
+        Ok(c)
+    }
+}
+
+/// `civs simulate`.
+#[derive(Debug, Clone, Args)]
+pub struct SimulateArgs {
+    /// The run's keys.
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Output directory (created).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// No progress bar (it is hidden anyway when stderr is not a terminal).
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `civs bench …`.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Simulated seconds per wall second of one run (release build recommended), with the
+    /// machine it ran on. Defaults: town02, 200 vehicles, periodic, 160 s.
+    Sim {
+        /// The run's keys.
+        #[command(flatten)]
+        run: RunArgs,
+    },
+}
+
+/// `civs plot`.
+#[derive(Debug, Clone, Args)]
+pub struct PlotArgs {
+    /// Run directories (each with a metrics.json).
+    #[arg(required = true, value_name = "DIR")]
+    pub runs: Vec<PathBuf>,
+    /// The chart: .svg or .png.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+/// Run the command line.
+pub fn main(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Simulate(args) => simulate(&args),
+        Command::Bench {
+            what: BenchCommand::Sim { run },
+        } => bench_sim(&run),
+        Command::Plot(args) => crate::plot::plot(&args.runs, &args.out),
+    }
+}
+
+fn progress_bar(total: u32, quiet: bool) -> indicatif::ProgressBar {
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(u64::from(total));
+    let style = indicatif::ProgressStyle::with_template(
+        "{elapsed_precise} [{bar:40}] {pos}/{len} ticks ({per_sec}, eta {eta})",
+    );
+    if let Ok(style) = style {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
+
+fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
+    let config = args.run.resolve()?;
+    let metrics_path = args.out.join("metrics.json");
+    // A stale metrics.json from an earlier run must not pass for this run's if this one fails.
+    if metrics_path.exists() {
+        std::fs::remove_file(&metrics_path)
+            .with_context(|| format!("cannot remove the old {}", metrics_path.display()))?;
+    }
+    let bar = progress_bar(config.ticks(), args.quiet);
+    let result = sim::run(&config, &mut |done, _| bar.set_position(u64::from(done)))?;
+    bar.finish_and_clear();
+    sim::write_outputs(&args.out, &config, &result.rows, &result.report)?;
+    if !args.quiet {
+        eprintln!(
+            "{} s simulated in {:.1} s; metrics in {}",
+            result.report.sim_seconds,
+            result.report.wall_seconds,
+            metrics_path.display()
+        );
+    }
+    Ok(())
+}
+
+/// The CPU model and core count, from `/proc/cpuinfo` and the OS.
+pub fn machine_description() -> String {
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!("{cores} cores available, {model}")
+}
+
+fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
+    let config = run.resolve()?;
+    let result = sim::run(&config, &mut |_, _| {})?;
+    let r = &result.report;
+    let speed = r.sim_seconds / r.wall_seconds.max(1e-9);
+    let build = if cfg!(debug_assertions) {
+        "debug build (use --release)"
+    } else {
+        "release build"
+    };
+    println!(
+        "civs bench sim: {} {} vehicles, {}, {} s simulated in {:.3} s wall = {:.1}× real time",
+        r.map, r.vehicles, r.protocol, r.sim_seconds, r.wall_seconds, speed
+    );
+    println!(
+        "machine: {}; {build}; rayon threads: {}",
+        machine_description(),
+        rayon::current_num_threads()
+    );
+    Ok(())
+}

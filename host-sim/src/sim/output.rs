@@ -13,6 +13,11 @@ use serde::Serialize;
 use crate::config::RunConfig;
 use crate::metrics::{MetricsSummary, TickRow};
 
+/// Round to six decimals, the precision of `metrics.json`.
+pub(crate) fn round6(x: f64) -> f64 {
+    (x * 1e6).round() / 1e6
+}
+
 /// The content of `metrics.json`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RunReport {
