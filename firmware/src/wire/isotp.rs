@@ -45,11 +45,16 @@ impl CanFdData {
 
 /// Why a payload cannot be segmented.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct PayloadTooLong {
-    /// Payload length.
-    pub len: usize,
-    /// Largest segmentable.
-    pub max: usize,
+pub enum SegmentError {
+    /// An empty payload (ISO 15765-2 has no zero-length single frame).
+    Empty,
+    /// Longer than a first frame's 12-bit length field.
+    TooLong {
+        /// Payload length.
+        len: usize,
+        /// Largest segmentable.
+        max: usize,
+    },
 }
 
 /// Iterator over the CAN FD frames of one payload.
@@ -62,9 +67,12 @@ pub struct Segmenter<'p> {
 }
 
 /// Segment `payload` (usually one wire frame) into CAN FD frames.
-pub fn segment(payload: &[u8]) -> Result<Segmenter<'_>, PayloadTooLong> {
+pub fn segment(payload: &[u8]) -> Result<Segmenter<'_>, SegmentError> {
+    if payload.is_empty() {
+        return Err(SegmentError::Empty);
+    }
     if payload.len() > FIRST_FRAME_MAX_LEN {
-        return Err(PayloadTooLong {
+        return Err(SegmentError::TooLong {
             len: payload.len(),
             max: FIRST_FRAME_MAX_LEN,
         });
