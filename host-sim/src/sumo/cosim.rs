@@ -14,24 +14,18 @@
 //! [`SumoOptions::reply_timeout`], or a malformed reply each end the run with a [`SumoError`].
 //! The child is killed when the [`TraciTraffic`] is dropped.
 
-use std::collections::VecDeque;
-use std::io::{BufRead, BufReader};
-use std::net::{Ipv4Addr, SocketAddr, TcpListener, TcpStream};
 use std::path::PathBuf;
-use std::process::{Child, Command as Process, ExitStatus, Stdio};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::process::Child;
+use std::time::Duration;
 
 use super::agents::{kind_of_vclass, AgentTracker, RawState};
 use super::install::{find_sumo, SumoInstall};
 use super::net::read_net_info;
+use super::process::{self, StderrTail};
 use super::traci::{self, Command, Connection, Reply, SubscriptionResult, Value};
 use super::trips::{write_random_trips, TripSpec};
 use super::SumoError;
 use crate::world::{Agent, AgentKind, TrafficError, TrafficSource};
-
-/// Lines of SUMO's stderr kept for error messages.
-const STDERR_LINES: usize = 20;
 
 /// Vehicle variables we subscribe to, in this order.
 const VEHICLE_VARS: [u8; 8] = [
@@ -99,25 +93,6 @@ impl SumoOptions {
     }
 }
 
-/// SUMO's stderr, drained by a thread, last lines kept.
-#[derive(Clone, Default)]
-struct StderrTail(Arc<Mutex<VecDeque<String>>>);
-
-impl StderrTail {
-    fn text(&self) -> String {
-        let lines = self
-            .0
-            .lock()
-            .map(|l| l.iter().cloned().collect::<Vec<_>>())
-            .unwrap_or_default();
-        if lines.is_empty() {
-            "(nothing)".into()
-        } else {
-            lines.join("\n")
-        }
-    }
-}
-
 /// SUMO over TraCI as a [`TrafficSource`].
 pub struct TraciTraffic {
     child: Child,
@@ -138,8 +113,12 @@ impl TraciTraffic {
             Some(i) => i.clone(),
             None => find_sumo()?,
         };
+        process::require_file(&opts.net)?;
+        for r in &opts.routes {
+            process::require_file(r)?;
+        }
         let (routes, temp_dir) = routes_for(opts)?;
-        let port = free_port()?;
+        let port = process::free_port()?;
         let mut args: Vec<String> = vec![
             "-n".into(),
             opts.net.display().to_string(),
@@ -164,31 +143,8 @@ impl TraciTraffic {
             args.extend(["--ignore-route-errors".into(), "true".into()]);
         }
         args.extend(opts.extra_args.iter().cloned());
-        let mut child = Process::new(&install.sumo)
-            .args(&args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|source| SumoError::Spawn {
-                program: install.sumo.clone(),
-                source,
-            })?;
-        let stderr = StderrTail::default();
-        if let Some(pipe) = child.stderr.take() {
-            let tail = stderr.clone();
-            std::thread::spawn(move || {
-                for line in BufReader::new(pipe).lines().map_while(Result::ok) {
-                    if let Ok(mut l) = tail.0.lock() {
-                        if l.len() == STDERR_LINES {
-                            l.pop_front();
-                        }
-                        l.push_back(line);
-                    }
-                }
-            });
-        }
-        let stream = match connect(&mut child, port, opts.connect_timeout, &stderr) {
+        let (mut child, stderr) = process::spawn(&install, &args)?;
+        let stream = match process::connect(&mut child, port, opts.connect_timeout, &stderr) {
             Ok(s) => s,
             Err(e) => {
                 let _ = child.kill();
@@ -270,7 +226,7 @@ impl TraciTraffic {
     fn exchange(&mut self, commands: &[Command], first: u8) -> Result<Vec<u8>, SumoError> {
         match self.conn.exchange(commands) {
             Ok(bytes) => Ok(bytes.to_vec()),
-            Err(e) => Err(diagnose(
+            Err(e) => Err(process::diagnose(
                 &mut self.child,
                 &self.stderr,
                 e,
@@ -478,113 +434,4 @@ fn unique() -> u64 {
     use std::sync::atomic::{AtomicU64, Ordering};
     static NEXT: AtomicU64 = AtomicU64::new(0);
     NEXT.fetch_add(1, Ordering::Relaxed)
-}
-
-fn free_port() -> Result<u16, SumoError> {
-    let listener =
-        TcpListener::bind((Ipv4Addr::LOCALHOST, 0)).map_err(|source| SumoError::Socket {
-            command: "finding a free port".into(),
-            source,
-        })?;
-    listener
-        .local_addr()
-        .map(|a| a.port())
-        .map_err(|source| SumoError::Socket {
-            command: "finding a free port".into(),
-            source,
-        })
-}
-
-fn connect(
-    child: &mut Child,
-    port: u16,
-    timeout: Duration,
-    stderr: &StderrTail,
-) -> Result<TcpStream, SumoError> {
-    let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, port));
-    let start = Instant::now();
-    loop {
-        match TcpStream::connect_timeout(&addr, Duration::from_millis(500)) {
-            Ok(s) => return Ok(s),
-            Err(source) => {
-                if let Ok(Some(status)) = child.try_wait() {
-                    return Err(exited(
-                        status,
-                        stderr,
-                        "start-up (before the TraCI connection)",
-                    ));
-                }
-                if start.elapsed() >= timeout {
-                    return Err(SumoError::Connect {
-                        port,
-                        waited_s: start.elapsed().as_secs_f64(),
-                        source,
-                    });
-                }
-                std::thread::sleep(Duration::from_millis(50));
-            }
-        }
-    }
-}
-
-fn exited(status: ExitStatus, stderr: &StderrTail, during: &str) -> SumoError {
-    // Give the drain thread a moment to read SUMO's last words.
-    std::thread::sleep(Duration::from_millis(100));
-    SumoError::Exited {
-        status: describe_status(status),
-        during: during.to_string(),
-        stderr_tail: stderr.text(),
-    }
-}
-
-fn describe_status(status: ExitStatus) -> String {
-    #[cfg(unix)]
-    {
-        use std::os::unix::process::ExitStatusExt;
-        if let Some(sig) = status.signal() {
-            let name = match sig {
-                9 => " (SIGKILL)",
-                15 => " (SIGTERM)",
-                11 => " (SIGSEGV)",
-                6 => " (SIGABRT)",
-                2 => " (SIGINT)",
-                _ => "",
-            };
-            return format!("killed by signal {sig}{name}");
-        }
-    }
-    status.to_string()
-}
-
-/// Why an exchange failed: the child exited, the reply timed out, or the socket broke.
-fn diagnose(
-    child: &mut Child,
-    stderr: &StderrTail,
-    e: std::io::Error,
-    command: &str,
-    timeout: Duration,
-) -> SumoError {
-    // A dead child shows as EOF or a reset; give the OS a moment to report its exit.
-    for _ in 0..20 {
-        if let Ok(Some(status)) = child.try_wait() {
-            return exited(status, stderr, command);
-        }
-        if matches!(
-            e.kind(),
-            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-        ) {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    match e.kind() {
-        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut => SumoError::Timeout {
-            command: command.to_string(),
-            timeout_s: timeout.as_secs_f64(),
-        },
-        _ => SumoError::Socket {
-            command: command.to_string(),
-            source: e,
-        },
-    }
 }

@@ -117,7 +117,9 @@ pub enum SumoError {
         message: String,
     },
     /// The simulation asked for a tick the source cannot give.
-    #[error("{source_name} steps {have_s} s, but the simulation asked for a {asked_s} s tick")]
+    #[error(
+        "{source_name} steps {have_s:.3} s, but the simulation asked for a {asked_s:.3} s tick"
+    )]
     StepMismatch {
         /// `TraCI` or `FCD`.
         source_name: &'static str,

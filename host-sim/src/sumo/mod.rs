@@ -21,6 +21,7 @@ pub mod install;
 pub mod net;
 pub mod occluders;
 pub mod poly;
+mod process;
 pub mod traci;
 pub mod trips;
 mod xml;

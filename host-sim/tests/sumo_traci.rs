@@ -1,0 +1,237 @@
+//! TraCI co-simulation against the real SUMO, and the same run replayed from its FCD trace.
+
+mod sumo_common;
+
+use std::path::Path;
+use std::process::Command;
+
+use civs_sim::sumo::net::read_net_info;
+use civs_sim::sumo::trips::write_random_trips;
+use civs_sim::sumo::{FcdOptions, FcdTraffic, SumoOptions, TraciTraffic, TripSpec};
+use civs_sim::world::{Agent, AgentKind, TrafficSource};
+
+const DT: f32 = 0.1;
+const STEPS: usize = 200;
+
+fn spec() -> TripSpec {
+    TripSpec {
+        connected: 30,
+        buses: 2,
+        trucks: 2,
+        bicycles: 3,
+        pedestrians: 3,
+        duration_s: 20.0,
+        depart_interval_s: 0.2,
+    }
+}
+
+fn record(source: &mut dyn TrafficSource, steps: usize) -> Vec<Vec<Agent>> {
+    (0..steps)
+        .map(|k| {
+            source
+                .step(DT)
+                .unwrap_or_else(|e| panic!("step {k}: {e}"))
+                .to_vec()
+        })
+        .collect()
+}
+
+fn angle_diff(a: f32, b: f32) -> f32 {
+    let d = (a - b).rem_euclid(std::f32::consts::TAU);
+    d.min(std::f32::consts::TAU - d)
+}
+
+#[test]
+fn traci_and_fcd_give_the_same_road_users_tick_by_tick() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let routes = dir.path().join("trips.rou.xml");
+    write_random_trips(&read_net_info(&net, None).unwrap(), &spec(), 7, &routes).unwrap();
+
+    // Live over TraCI.
+    let mut opts = SumoOptions::new(&net);
+    opts.routes = vec![routes.clone()];
+    opts.seed = 7;
+    opts.install = Some(install.clone());
+    let mut traci = TraciTraffic::launch(&opts).unwrap();
+    assert!(
+        traci.describe().starts_with("sumo-traci 1."),
+        "{}",
+        traci.describe()
+    );
+    let live = record(&mut traci, STEPS);
+    drop(traci);
+
+    // The same scenario, written as an FCD trace by a plain SUMO run.
+    let fcd = dir.path().join("fcd.xml");
+    let out = Command::new(&install.sumo)
+        .arg("-n")
+        .arg(&net)
+        .arg("-r")
+        .arg(&routes)
+        .args([
+            "--step-length",
+            "0.1",
+            "--seed",
+            "7",
+            "--no-step-log",
+            "true",
+            "--end",
+            "20",
+        ])
+        .arg("--fcd-output")
+        .arg(&fcd)
+        .args(["--fcd-output.acceleration", "true"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "sumo: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut replay =
+        FcdTraffic::open(&fcd, &FcdOptions::with_route_files(&[&routes]).unwrap()).unwrap();
+    let traced = record(&mut replay, STEPS);
+
+    let mut compared = 0;
+    for (k, (a, b)) in live.iter().zip(&traced).enumerate() {
+        assert_eq!(
+            a.len(),
+            b.len(),
+            "tick {k}: {} live vs {} traced road users",
+            a.len(),
+            b.len()
+        );
+        for (x, y) in a.iter().zip(b) {
+            let ctx = format!("tick {k}, agent {}", x.id);
+            assert_eq!((x.id, x.kind), (y.id, y.kind), "{ctx}");
+            // FCD writes 2 decimals.
+            assert!(
+                (x.pose.x - y.pose.x).abs() <= 1e-2 && (x.pose.y - y.pose.y).abs() <= 1e-2,
+                "{ctx}: {x:?} vs {y:?}"
+            );
+            assert!(
+                angle_diff(x.pose.heading, y.pose.heading) <= 1e-3,
+                "{ctx}: {x:?} vs {y:?}"
+            );
+            // Vehicles' accelerations are SUMO's (2 decimals in FCD); persons' come from the speed
+            // difference, where the speeds' rounding of 0.005 m/s becomes up to 0.1 m/s².
+            let accel_tol = if x.kind == AgentKind::Pedestrian {
+                0.101
+            } else {
+                5.1e-3
+            };
+            assert!(
+                (x.speed - y.speed).abs() <= 5.1e-3
+                    && (x.acceleration - y.acceleration).abs() <= accel_tol,
+                "{ctx}: {x:?} vs {y:?}"
+            );
+            assert!(
+                (x.length - y.length).abs() < 1e-6 && (x.width - y.width).abs() < 1e-6,
+                "{ctx}: {x:?} vs {y:?}"
+            );
+            compared += 1;
+        }
+    }
+    // Everyone departed by 40 × 0.2 s = 8 s; the last tick has them all (none arrives in 20 s).
+    let last = &live[STEPS - 1];
+    let count = |kind| last.iter().filter(|a| a.kind == kind).count();
+    assert_eq!(
+        [
+            count(AgentKind::ConnectedCar),
+            count(AgentKind::Bus),
+            count(AgentKind::Truck),
+            count(AgentKind::Bicycle),
+            count(AgentKind::Pedestrian)
+        ],
+        [30, 2, 2, 3, 3]
+    );
+    let car = last
+        .iter()
+        .find(|a| a.kind == AgentKind::ConnectedCar)
+        .unwrap();
+    assert!((car.length - 4.54).abs() < 1e-6 && (car.width - 1.76).abs() < 1e-6);
+    assert!(compared > 40 * 100, "compared only {compared} states");
+    // The trace ends where SUMO stopped.
+    assert!(replay.step(DT).is_err());
+}
+
+fn kill_9(pid: u32) {
+    let status = Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+#[test]
+fn a_killed_sumo_stops_the_run_with_sumo_exited() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let mut opts = SumoOptions::new(&net);
+    opts.install = Some(install);
+    opts.trips = TripSpec {
+        connected: 10,
+        duration_s: 30.0,
+        ..TripSpec::default()
+    };
+    opts.work_dir = Some(dir.path().to_path_buf());
+    let mut traci = TraciTraffic::launch(&opts).unwrap();
+    for _ in 0..20 {
+        traci.step(DT).unwrap();
+    }
+    // Generated trips: 10 connected cars departing every 0.1 s, all in by tick 10.
+    assert_eq!(traci.step(DT).unwrap().len(), 10);
+    kill_9(traci.sumo_pid());
+    let err = traci.step(DT).unwrap_err().to_string();
+    assert!(
+        err.contains("SUMO exited (killed by signal 9 (SIGKILL)) during simulationStep (0x02)"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_sumo_that_rejects_its_routes_reports_its_exit_status_and_stderr() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let routes = dir.path().join("bad.rou.xml");
+    std::fs::write(
+        &routes,
+        "<routes>\n    <trip id=\"v\" depart=\"0\" from=\"nowhere\" to=\"A0B0\"/>\n</routes>\n",
+    )
+    .unwrap();
+    let mut opts = SumoOptions::new(&net);
+    opts.install = Some(install);
+    opts.routes = vec![routes];
+    let err = TraciTraffic::launch(&opts)
+        .err()
+        .expect("SUMO must refuse an unknown edge")
+        .to_string();
+    // SUMO may die before or just after accepting the connection: either phase is named.
+    assert!(
+        err.starts_with("SUMO exited (exit status: 1) during "),
+        "{err}"
+    );
+    assert!(err.contains("nowhere"), "{err}");
+}
+
+#[test]
+fn a_missing_route_file_is_refused_before_sumo_starts() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let mut opts = SumoOptions::new(&net);
+    opts.install = Some(install);
+    opts.routes = vec![Path::new("does-not-exist.rou.xml").to_path_buf()];
+    let err = TraciTraffic::launch(&opts)
+        .err()
+        .expect("a missing file must fail")
+        .to_string();
+    assert!(
+        err.starts_with("cannot read does-not-exist.rou.xml: "),
+        "{err}"
+    );
+}
