@@ -70,7 +70,7 @@ fn every_cell_state_maps_onto_table_one_and_excluded_rows_cannot_appear() {
                 assert_eq!(m, expect, "{state:?}");
             }
             // No category means "CPM without BSM".
-            assert!(!(m.cpm && !m.bsm));
+            assert!(!m.cpm || m.bsm, "CPM implies BSM");
             seen.insert(c);
         }
     }

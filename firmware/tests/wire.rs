@@ -100,7 +100,10 @@ fn every_message_round_trips_and_fits_max_payload() {
         .map(|m| frame(m).len() - 8)
         .max()
         .unwrap();
-    assert!(largest <= 1893 && largest < MAX_PAYLOAD, "{largest}");
+    // Variant 1 + tick 5 + BSM (station 5, tick 1, pose 12, speed and acceleration 8) + length 1
+    // + 64 objects × (id 3 + class 1 + six f32 24 + confidence 1 = 29) = 1 889.
+    assert_eq!(largest, 1889);
+    const { assert!(1889 < MAX_PAYLOAD) };
 }
 
 #[test]
