@@ -4,6 +4,8 @@
 
 const TABLE: [u32; 256] = make_table();
 
+// Evaluated only at compile time (`TABLE`): an index out of bounds would fail the build, not panic.
+#[allow(clippy::indexing_slicing)]
 const fn make_table() -> [u32; 256] {
     let mut table = [0u32; 256];
     let mut n = 0;
