@@ -157,9 +157,12 @@ fn signed_area(poly: &[Point]) -> f32 {
         * 0.5
 }
 
+/// A lane centre-line segment and the distance occluders must keep from it, metres.
+type ClearedSegment = (Point, Point, f32);
+
 /// Uniform grid over lane centre-line segments, each with its clearance radius.
 struct SegmentGrid {
-    cells: HashMap<(i32, i32), Vec<(Point, Point, f32)>>,
+    cells: HashMap<(i32, i32), Vec<ClearedSegment>>,
 }
 
 const CELL_M: f32 = 25.0;
@@ -186,7 +189,7 @@ fn cells_covering(points: &[Point], margin: f32) -> impl Iterator<Item = (i32, i
 
 impl SegmentGrid {
     fn of_lanes(lanes: &[Lane]) -> Self {
-        let mut cells: HashMap<(i32, i32), Vec<(Point, Point, f32)>> = HashMap::new();
+        let mut cells: HashMap<(i32, i32), Vec<ClearedSegment>> = HashMap::new();
         for lane in lanes {
             let clearance = lane.width * 0.5 + LANE_CLEARANCE_M;
             for w in lane.shape.windows(2) {
