@@ -67,7 +67,8 @@ pub struct RunArgs {
     /// SUMO additional file (polygons/POIs used as occluders), optional.
     #[arg(long, value_name = "FILE")]
     pub additional: Option<PathBuf>,
-    /// SUMO routes (.rou.xml), for --traffic sumo.
+    /// SUMO routes (.rou.xml) for --traffic sumo (without: random trips for --vehicles cars),
+    /// or the vehicle types of an FCD trace.
     #[arg(long, value_name = "FILE")]
     pub routes: Option<PathBuf>,
     /// SUMO FCD trace (fcd-export .xml), for --traffic fcd.

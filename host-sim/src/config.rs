@@ -62,7 +62,8 @@ pub struct RunConfig {
     pub net: Option<PathBuf>,
     /// SUMO additional file (polygons, POIs as occluders), optional.
     pub additional: Option<PathBuf>,
-    /// SUMO routes (`.rou.xml`), for `traffic = "sumo"`.
+    /// SUMO routes (`.rou.xml`) for `traffic = "sumo"` (without: random trips for `vehicles`
+    /// connected cars), or the vehicle types of an FCD trace.
     pub routes: Option<PathBuf>,
     /// SUMO FCD trace, for `traffic = "fcd"`.
     pub fcd: Option<PathBuf>,

@@ -1,6 +1,14 @@
 //! The world a run happens in: its map and its traffic source, built from the configuration.
+//!
+//! - `builtin`: the built-in map (`map`) and microscopic traffic model;
+//! - `sumo`: the SUMO network `net` (with the occluders of `additional`) and SUMO itself over
+//!   TraCI, driving the routes of `routes`, or — without `routes` — random trips for `vehicles`
+//!   connected cars covering `duration`;
+//! - `fcd`: the network `net` and a replay of the FCD trace `fcd` (vehicle types from `routes`
+//!   when given).
 
 use crate::config::{RunConfig, TrafficKind};
+use crate::sumo::{self, FcdOptions, FcdTraffic, SumoOptions, TraciTraffic};
 use crate::world::{Map, TrafficSource};
 
 use super::SimError;
@@ -13,17 +21,55 @@ pub struct World {
     pub traffic: Box<dyn TrafficSource>,
 }
 
-/// Build the world of `config` (validated): the built-in map and traffic model, SUMO over TraCI,
-/// or an FCD replay on a SUMO network.
+fn world_error(what: &str, e: impl std::fmt::Display) -> SimError {
+    SimError::World(format!("{what}: {e}"))
+}
+
+/// Build the world of `config` (validated).
 pub fn build_world(config: &RunConfig) -> Result<World, SimError> {
     match config.traffic {
         TrafficKind::Builtin => Err(SimError::NotAvailable {
             kind: "builtin",
             why: "the built-in maps and traffic model are not in this build yet".into(),
         }),
-        TrafficKind::Sumo | TrafficKind::Fcd => Err(SimError::NotAvailable {
-            kind: config.traffic.name(),
-            why: "the SUMO reader and TraCI client are not in this build yet".into(),
-        }),
+        TrafficKind::Sumo => {
+            let net = required(&config.net, "net")?;
+            let map = sumo::read_net(net, config.additional.as_deref())
+                .map_err(|e| world_error("cannot read the SUMO network", e))?;
+            let mut opts = SumoOptions::new(net);
+            opts.routes = config.routes.iter().cloned().collect();
+            opts.seed = config.seed;
+            opts.trips.connected = config.vehicles;
+            opts.trips.duration_s = config.duration;
+            let traffic =
+                TraciTraffic::launch(&opts).map_err(|e| world_error("cannot start SUMO", e))?;
+            Ok(World {
+                map,
+                traffic: Box::new(traffic),
+            })
+        }
+        TrafficKind::Fcd => {
+            let net = required(&config.net, "net")?;
+            let trace = required(&config.fcd, "fcd")?;
+            let map = sumo::read_net(net, config.additional.as_deref())
+                .map_err(|e| world_error("cannot read the SUMO network", e))?;
+            let routes: Vec<_> = config.routes.iter().collect();
+            let opts = FcdOptions::with_route_files(&routes)
+                .map_err(|e| world_error("cannot read the vehicle types of --routes", e))?;
+            let traffic = FcdTraffic::open(trace, &opts)
+                .map_err(|e| world_error("cannot open the FCD trace", e))?;
+            Ok(World {
+                map,
+                traffic: Box::new(traffic),
+            })
+        }
     }
+}
+
+fn required<'c>(
+    path: &'c Option<std::path::PathBuf>,
+    key: &str,
+) -> Result<&'c std::path::Path, SimError> {
+    path.as_deref()
+        .ok_or_else(|| SimError::World(format!("--traffic needs --{key}")))
 }
