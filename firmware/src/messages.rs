@@ -107,7 +107,12 @@ impl PerceivedObject {
         let (s, c) = sin_cos(self.heading);
         let (hl, hw) = (self.length * 0.5, self.width * 0.5);
         let corner = |a: f32, b: f32| (self.ahead + c * a - s * b, self.left + s * a + c * b);
-        [corner(hl, hw), corner(-hl, hw), corner(-hl, -hw), corner(hl, -hw)]
+        [
+            corner(hl, hw),
+            corner(-hl, hw),
+            corner(-hl, -hw),
+            corner(hl, -hw),
+        ]
     }
 }
 
@@ -137,6 +142,10 @@ impl Cpm {
         let objects = self.objects.len() as u32;
         config.cpm_header_bytes
             + objects * config.cpm_object_bytes
-            + if self.sensor_info { config.cpm_sensor_info_bytes } else { 0 }
+            + if self.sensor_info {
+                config.cpm_sensor_info_bytes
+            } else {
+                0
+            }
     }
 }
