@@ -25,7 +25,7 @@ pub fn random_blob(
     use rand::SeedableRng;
     let model = FloatModel::random(seed);
     // A different stream from the weights', so the states do not depend on the layer sizes.
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_57A7_E5);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_57A7_E5ED);
     let states = state::random_states(&mut rng, calibration_states);
     quantize(&model, &states)?.to_blob(with_float)
 }

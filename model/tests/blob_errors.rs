@@ -304,7 +304,18 @@ fn out_of_range_quantisation_is_named() {
         bad("fc1", Some(511), QuantIssue::Shift { found: 63 })
     );
 
-    // Doubling a multiplier makes it disagree with the scales it was derived from.
+    // fc2's two Q-values must share one weight scale.
+    let mut blob = base.to_vec();
+    let at = format::INT8[4].weight_scale.offset;
+    let first = f32::from_le_bytes(blob[at..at + 4].try_into().unwrap());
+    put(&mut blob, at + 4, &(2.0 * first).to_le_bytes());
+    let issue = QuantIssue::OutputScalesDiffer {
+        first_bits: first.to_bits(),
+        bits: (2.0 * first).to_bits(),
+    };
+    assert_eq!(err(&with_crc(blob)), bad("fc2", Some(1), issue));
+
+    // One shift more halves the multiplier: it disagrees with the scales it was derived from.
     let mut blob = base.to_vec();
     let at = format::INT8[0].multiplier.offset + 4 * 7;
     let m = i32::from_le_bytes(blob[at..at + 4].try_into().unwrap());

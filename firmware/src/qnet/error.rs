@@ -33,6 +33,14 @@ pub enum QuantIssue {
         /// The stored value.
         found: i32,
     },
+    /// fc2's output channels have different weight scales, so their int32 accumulators (which
+    /// the decision compares) would not be comparable.
+    OutputScalesDiffer {
+        /// Channel 0's weight scale, f32 bits.
+        first_bits: u32,
+        /// This channel's weight scale, f32 bits.
+        bits: u32,
+    },
     /// `multiplier / 2^shift` disagrees with `input scale × weight scale / output scale`.
     MultiplierDisagrees {
         /// The stored multiplier.
@@ -143,6 +151,13 @@ impl fmt::Display for QuantIssue {
             QuantIssue::Shift { found } => {
                 write!(f, "requantisation shift {found} is outside 0..=62")
             }
+            QuantIssue::OutputScalesDiffer { first_bits, bits } => write!(
+                f,
+                "weight scale {} differs from channel 0's {}; the Q-value accumulators must \
+                 share one scale",
+                f32::from_bits(bits),
+                f32::from_bits(first_bits)
+            ),
             QuantIssue::MultiplierDisagrees { multiplier, shift } => write!(
                 f,
                 "multiplier {multiplier} / 2^{shift} disagrees with input scale x weight scale / \

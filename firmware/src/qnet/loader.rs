@@ -190,7 +190,8 @@ fn pow2_neg(n: u32) -> f32 {
     f32::from_bits((127 - n.min(126)) << 23)
 }
 
-/// Per-channel checks of one layer: bias range, weight scale, multiplier, shift, and that
+/// Per-channel checks of one layer: bias range, weight scale, multiplier, shift (for the last
+/// layer instead: all weight scales equal), and that
 /// `multiplier · 2^−shift` is the real multiplier `s_in · s_w / s_out` to within half a unit of
 /// the multiplier's last place (plus 10^−5 relative for the f32 arithmetic of this check).
 fn check_layer(
@@ -213,7 +214,22 @@ fn check_layer(
             });
         }
         check_scale(name, channel, w_scale)?;
-        let Some(scale_out) = scale_out else { continue };
+        let Some(scale_out) = scale_out else {
+            // The last layer: one weight scale for all outputs, so `raw` compares directly.
+            let first = int8.weight_scale.get(..4).map(le_f32).unwrap_or_default();
+            if w_scale.to_bits() != first.to_bits() {
+                let issue = QuantIssue::OutputScalesDiffer {
+                    first_bits: first.to_bits(),
+                    bits: w_scale.to_bits(),
+                };
+                return Err(BlobError::BadQuantisation {
+                    layer: name,
+                    channel,
+                    issue,
+                });
+            }
+            continue;
+        };
         let at = 4 * c;
         let multiplier = int8
             .multiplier

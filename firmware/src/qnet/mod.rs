@@ -41,8 +41,8 @@ pub struct TensorQuant {
 
 /// Q-values from the int8 path: the last layer's int32 accumulators and their real values.
 ///
-/// `raw[a]` has the scale `s_in(fc2) · s_w(fc2, a)`; `civs-model` gives both fc2 channels one
-/// weight scale, so comparing `raw` and comparing `q` pick the same action.
+/// `raw[a]` has the scale `s_in(fc2) · s_w(fc2)`: the loader requires both fc2 channels to share
+/// one weight scale, so comparing `raw` and comparing `q` pick the same action.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QValuesI8 {
     /// `[Q(Transmit), Q(Discard)]` as int32 accumulators (bias scale).
