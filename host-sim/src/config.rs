@@ -21,7 +21,7 @@ use crate::sensors::CameraConfig;
 pub enum TrafficKind {
     /// The built-in microscopic model on a built-in map (nothing to install).
     Builtin,
-    /// SUMO co-simulation over TraCI (`--net`, `--routes`, optional `--additional`).
+    /// SUMO co-simulation over TraCI (`--net`; optional `--routes`, `--additional`).
     Sumo,
     /// Replay of a SUMO FCD trace (`--fcd`, with `--net` for the roads).
     Fcd,

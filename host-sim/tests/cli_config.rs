@@ -1,0 +1,216 @@
+//! `civs` argument and configuration errors, `--help`, failed runs, and `civs plot`, through the
+//! binary.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use civs_sim::config::RunConfig;
+use civs_sim::protocols::ProtocolKind;
+
+fn civs(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_civs"))
+        .args(args)
+        .output()
+        .expect("civs runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn simulate_with_config(text: &str) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("run.toml");
+    std::fs::write(&config, text).unwrap();
+    let out = dir.path().join("out");
+    let (ok, _, stderr) = civs(&[
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok, "a bad configuration must fail");
+    assert!(!out.join("metrics.json").exists());
+    stderr
+}
+
+#[test]
+fn an_unknown_key_is_named_with_the_allowed_keys() {
+    let stderr = simulate_with_config("vehicle = 20\n");
+    assert!(stderr.contains("unknown field `vehicle`"), "{stderr}");
+    assert!(
+        stderr.contains("`vehicles`"),
+        "lists the allowed keys: {stderr}"
+    );
+    assert!(stderr.contains("run.toml"), "names the file: {stderr}");
+}
+
+#[test]
+fn an_unknown_key_in_a_section_is_named() {
+    let stderr = simulate_with_config("[etsi]\nperiod_ms = 100\n");
+    assert!(stderr.contains("unknown field `period_ms`"), "{stderr}");
+    assert!(stderr.contains("generation_period_ms"), "{stderr}");
+}
+
+#[test]
+fn a_bad_protocol_lists_the_protocols() {
+    let stderr = simulate_with_config("protocol = \"fast\"\n");
+    assert!(stderr.contains("fast"), "{stderr}");
+    for allowed in ["periodic", "etsi", "etsi-lookahead", "drl"] {
+        assert!(stderr.contains(allowed), "{allowed} missing: {stderr}");
+    }
+}
+
+#[test]
+fn out_of_range_values_name_key_and_range() {
+    let stderr = simulate_with_config("[etsi]\ngeneration_period_ms = 50\n");
+    assert!(
+        stderr.contains("etsi.generation_period_ms = 50"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("100..=1000"), "{stderr}");
+    let stderr = simulate_with_config("vehicles = 0\n");
+    assert!(
+        stderr.contains("vehicles = 0: allowed 1..=1000"),
+        "{stderr}"
+    );
+    let stderr = simulate_with_config("[channel]\nrange_m = -3.0\n");
+    assert!(stderr.contains("channel.range_m"), "{stderr}");
+}
+
+#[test]
+fn a_bad_map_flag_lists_the_maps_and_flags_override_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("run.toml");
+    // The file's map is fine; the flag overrides it with a bad one.
+    std::fs::write(&config, "map = \"town01\"\n").unwrap();
+    let (ok, _, stderr) = civs(&[
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--map",
+        "town03",
+        "--out",
+        dir.path().join("o").to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("map = town03: allowed town01, town02"),
+        "{stderr}"
+    );
+    let (ok, _, stderr) = civs(&["simulate", "--protocol", "fast", "--out", "x"]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("possible values: periodic, etsi, etsi-lookahead, drl"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn help_explains_every_key_with_units_and_defaults() {
+    let (ok, stdout, _) = civs(&["simulate", "--help"]);
+    assert!(ok);
+    for needle in [
+        "--map",
+        "town02",
+        "--vehicles",
+        "[default: 200]",
+        "--duration",
+        "seconds",
+        "--protocol",
+        "--seed",
+        "--traffic",
+        "--net",
+        "--additional",
+        "--routes",
+        "--fcd",
+        "--model",
+        "--config",
+        "--out",
+        "--quiet",
+    ] {
+        assert!(stdout.contains(needle), "--help lacks {needle}:\n{stdout}");
+    }
+}
+
+#[test]
+fn a_failed_run_leaves_no_metrics_json_not_even_an_old_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("metrics.json"), "{\"stale\": true}").unwrap();
+    let (ok, _, stderr) = civs(&[
+        "simulate",
+        "--traffic",
+        "fcd",
+        "--net",
+        dir.path().join("missing.net.xml").to_str().unwrap(),
+        "--fcd",
+        dir.path().join("missing.fcd.xml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains("missing.net.xml"), "{stderr}");
+    assert!(
+        !out.join("metrics.json").exists(),
+        "the stale metrics.json must go"
+    );
+}
+
+fn write_run(dir: &Path, protocol: ProtocolKind) {
+    let config = RunConfig {
+        vehicles: 6,
+        duration: 2.0,
+        protocol,
+        ..RunConfig::default()
+    };
+    let map = common::open_map();
+    let traffic = Box::new(common::RoadTraffic::new(6, 0, 1000));
+    let r = civs_sim::sim::run_in_world(&config, &map, traffic, &mut |_, _| {}).unwrap();
+    civs_sim::sim::write_outputs(dir, &config, &r.rows, &r.report).unwrap();
+}
+
+#[test]
+fn plot_draws_runs_side_by_side_as_svg_and_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("periodic"), dir.path().join("etsi"));
+    write_run(&a, ProtocolKind::Periodic);
+    write_run(&b, ProtocolKind::Etsi);
+    let svg = dir.path().join("runs.svg");
+    let (ok, _, stderr) = civs(&[
+        "plot",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg"), "{}", &text[..text.len().min(80)]);
+    for label in [
+        "detection ratio",
+        "packet reception ratio vs distance",
+        "periodic",
+        "etsi",
+    ] {
+        assert!(text.contains(label), "the chart lacks {label}");
+    }
+    let png = dir.path().join("runs.png");
+    let (ok, _, stderr) = civs(&["plot", a.to_str().unwrap(), "--out", png.to_str().unwrap()]);
+    assert!(ok, "{stderr}");
+    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+    let (ok, _, stderr) = civs(&[
+        "plot",
+        a.to_str().unwrap(),
+        "--out",
+        dir.path().join("x.pdf").to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains(".svg or .png"), "{stderr}");
+}
