@@ -421,3 +421,48 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #[test]
+    fn stream_recovers_every_frame_between_arbitrary_garbage(
+        picks in proptest::collection::vec((0usize..12, proptest::collection::vec(any::<u8>(), 0..40)), 1..8),
+        chunk in 1usize..200,
+    ) {
+        let messages = every_message();
+        let mut bytes = Vec::new();
+        let mut sent = Vec::new();
+        for (which, garbage) in &picks {
+            bytes.extend(garbage);
+            bytes.extend(frame(&messages[*which]));
+            sent.push(messages[*which].clone());
+        }
+        let mut d = StreamDecoder::new();
+        let mut got = Vec::new();
+        for piece in bytes.chunks(chunk) {
+            let mut rest = piece;
+            while !rest.is_empty() {
+                let n = d.feed(rest);
+                rest = &rest[n..];
+                while let Some(r) = d.poll() {
+                    if let Ok(m) = r {
+                        got.push(m);
+                    }
+                }
+            }
+        }
+        // Garbage may hold a magic byte whose claimed frame swallows real frames for a while,
+        // but the rescan after its bad CRC finds them again: nothing is lost, nothing invented.
+        prop_assert_eq!(got, sent);
+    }
+
+    #[test]
+    fn isotp_round_trips_any_payload(payload in proptest::collection::vec(any::<u8>(), 1..=MAX_FRAME)) {
+        let mut r = Reassembler::new();
+        let mut got = None;
+        for f in segment(&payload).unwrap() {
+            prop_assert!(got.is_none(), "frames after completion");
+            got = r.push(f.bytes()).unwrap().map(<[u8]>::to_vec);
+        }
+        prop_assert_eq!(got, Some(payload));
+    }
+}
