@@ -3,7 +3,7 @@
 //! The paper's Q-network (Aoki, Higuchi, Altintas, IEEE IV 2020) on the host, in the firmware's
 //! layouts: a float model with seeded random initialisation and a plain reference forward pass
 //! ([`network`]), random valid input states ([`state`]), post-training int8 quantisation in the
-//! firmware's convention ([`quantize`]) and the writer of the firmware's model blob ([`blob`]).
+//! firmware's convention ([`mod@quantize`]) and the writer of the firmware's model blob ([`blob`]).
 //!
 //! Training (Double DQN), ONNX export and equivalence checks with tract come in later issues.
 
