@@ -1,1 +1,0 @@
-//! map (being written).

@@ -1,1 +1,0 @@
-//! traffic (being written).
