@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use serde::Deserialize;
 
 /// The parts of `metrics.json` the charts use.
@@ -157,13 +158,15 @@ fn bars<DB: DrawingBackend>(
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let top = values.iter().copied().fold(0.0, f64::max);
     let y_max = if top > 0.0 { top * 1.15 } else { 1.0 };
-    let n = values.len() as u32;
+    // A segmented range `0..last` has the segments 0, 1, …, last: one per run (a lone run gets
+    // an empty neighbour; a range `0..0` would have no width).
+    let last = (values.len() as u32).saturating_sub(1).max(1);
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 16))
         .margin(8)
         .x_label_area_size(30)
         .y_label_area_size(50)
-        .build_cartesian_2d((0..n).into_segmented(), 0.0..y_max)?;
+        .build_cartesian_2d((0..last).into_segmented(), 0.0..y_max)?;
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -181,6 +184,12 @@ fn bars<DB: DrawingBackend>(
                 (SegmentValue::Exact(i + 1), v),
             ],
             color.filled(),
+        )))?;
+        chart.draw_series(std::iter::once(Text::new(
+            format!("{v:.3}"),
+            (SegmentValue::CenterOf(i), v + y_max * 0.01),
+            TextStyle::from(("sans-serif", 12).into_font())
+                .pos(Pos::new(HPos::Center, VPos::Bottom)),
         )))?;
     }
     Ok(())
