@@ -5,8 +5,10 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-/// Seed of the random weights.
-pub const BLOB_SEED: u64 = 2020;
+/// Seed of the random weights: chosen because this random network takes both decisions on the
+/// scripted scene (15 Transmit, 17 Discard when chosen; seeds 0..40 gave from 0 to 32 Transmits), so the
+/// comparison covers both.
+pub const BLOB_SEED: u64 = 4;
 /// Random valid states the quantiser calibrates the random network on.
 pub const CALIBRATION_STATES: usize = 64;
 /// File names the image's build script copies (see `hil/m4/build.rs`).

@@ -26,7 +26,8 @@ pub fn parse_records(text: &str, source: &str) -> Result<Vec<Record>> {
         .enumerate()
         .filter(|(_, line)| line.starts_with("record "))
         .map(|(n, line)| {
-            Record::parse(line).map_err(|e| anyhow::anyhow!("{source}, line {}: {e}: {line}", n + 1))
+            Record::parse(line)
+                .map_err(|e| anyhow::anyhow!("{source}, line {}: {e}: {line}", n + 1))
         })
         .collect()
 }
@@ -45,15 +46,26 @@ pub struct Agreement {
 /// `Ok` when both sides decided the same states with bit-identical int8 results.
 pub fn compare(image: &[Record], host: &[Record]) -> Result<Agreement> {
     if image.len() != host.len() {
-        bail!("the image printed {} records, the host replay {}", image.len(), host.len());
+        bail!(
+            "the image printed {} records, the host replay {}",
+            image.len(),
+            host.len()
+        );
     }
     if image.is_empty() {
         bail!("no records to compare: the script decided no state");
     }
-    let mut agreement = Agreement { states: image.len(), f32_identical: 0, f32_max_abs_diff: 0.0 };
+    let mut agreement = Agreement {
+        states: image.len(),
+        f32_identical: 0,
+        f32_max_abs_diff: 0.0,
+    };
     for (i, h) in image.iter().zip(host) {
         if !i.same_int8_decision(h) {
-            bail!("state {} differs between image and host:\n  image: {i}\n  host:  {h}", h.state);
+            bail!(
+                "state {} differs between image and host:\n  image: {i}\n  host:  {h}",
+                h.state
+            );
         }
         if i.same_f32(h) {
             agreement.f32_identical += 1;
@@ -92,7 +104,11 @@ mod tests {
             state,
             tick: 100 + state,
             psi: 1,
-            verdict: if raw[0] > raw[1] { Verdict::Transmit } else { Verdict::Discard },
+            verdict: if raw[0] > raw[1] {
+                Verdict::Transmit
+            } else {
+                Verdict::Discard
+            },
             objects: 0,
             raw,
             q_i8: [raw[0] as f32 * 0.5, raw[1] as f32 * 0.5],
@@ -108,7 +124,14 @@ mod tests {
         image[1].cost.forward_i8 = 123_456;
         image[0].q_f32 = Some([1.0, 2.5]);
         let a = compare(&image, &host).unwrap();
-        assert_eq!(a, Agreement { states: 2, f32_identical: 1, f32_max_abs_diff: 0.5 });
+        assert_eq!(
+            a,
+            Agreement {
+                states: 2,
+                f32_identical: 1,
+                f32_max_abs_diff: 0.5
+            }
+        );
     }
 
     #[test]

@@ -77,7 +77,10 @@ fn qemu_cmd(root: &Path) -> anyhow::Result<()> {
     let agreement = compare::compare(&image_records, &host_records)?;
     let states = compare::field(&run.stdout, "end ", "states")?;
     if states != image_records.len() as u64 {
-        anyhow::bail!("the image says it decided {states} states but printed {}", image_records.len());
+        anyhow::bail!(
+            "the image says it decided {states} states but printed {}",
+            image_records.len()
+        );
     }
     let transmits = image_records
         .iter()
@@ -87,13 +90,19 @@ fn qemu_cmd(root: &Path) -> anyhow::Result<()> {
     let per_pass = forward_i8.iter().sum::<u64>() / forward_i8.len() as u64;
     let (lo, hi) = (forward_i8.iter().min(), forward_i8.iter().max());
     if per_pass == 0 {
-        anyhow::bail!("the image measured 0 instructions per int8 forward pass: SysTick is not counting");
+        anyhow::bail!(
+            "the image measured 0 instructions per int8 forward pass: SysTick is not counting"
+        );
     }
     let stack = compare::field(&run.stdout, "stack ", "high_water")?;
     let footprint = elf_size::footprint(&elf)?;
     let budget_path = root.join("hil/m4/budget.toml");
     let budget = budget::load(&budget_path)?;
-    let measured = budget::Measured { flash: footprint.flash, ram: footprint.ram, stack };
+    let measured = budget::Measured {
+        flash: footprint.flash,
+        ram: footprint.ram,
+        stack,
+    };
     budget::check(&budget, &measured, &budget_path)?;
     println!(
         "xtask qemu: int8 forward pass {}..{} instructions over the states; f32 Q bit-identical on \

@@ -73,7 +73,10 @@ impl core::fmt::Display for Failure {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Failure::Peripherals => write!(f, "the core peripherals were already taken"),
-            Failure::WrapCheck { instructions, ticks } => write!(
+            Failure::WrapCheck {
+                instructions,
+                ticks,
+            } => write!(
                 f,
                 "SysTick wrap check: {instructions} instructions read as {ticks} ticks"
             ),
@@ -101,10 +104,17 @@ fn run(out: &mut hio::HostStream) -> Result<(), Failure> {
         "calibration: {} instructions in {} SysTick ticks, {} instructions per tick",
         cal.instructions, cal.ticks, cal.instructions_per_tick
     )?;
-    let (instructions, ticks) = meter
-        .check_wraps()
-        .map_err(|(instructions, ticks)| Failure::WrapCheck { instructions, ticks })?;
-    writeln!(out, "wrap check: {instructions} instructions in {ticks} ticks")?;
+    let (instructions, ticks) =
+        meter
+            .check_wraps()
+            .map_err(|(instructions, ticks)| Failure::WrapCheck {
+                instructions,
+                ticks,
+            })?;
+    writeln!(
+        out,
+        "wrap check: {instructions} instructions in {ticks} ticks"
+    )?;
 
     let t0 = meter.ticks();
     let plan = Plan::from_blob(BLOB).map_err(Failure::Blob)?;
@@ -129,8 +139,8 @@ fn run(out: &mut hio::HostStream) -> Result<(), Failure> {
     // Measure the replay's own stack from here on.
     stack::paint();
     let mut instructions = Instructions(&meter);
-    let summary = replay::run(SCRIPT, decision, inbox, &mut instructions, out)
-        .map_err(Failure::Replay)?;
+    let summary =
+        replay::run(SCRIPT, decision, inbox, &mut instructions, out).map_err(Failure::Replay)?;
     let replay_stack = stack::high_water();
     writeln!(
         out,
@@ -138,7 +148,11 @@ fn run(out: &mut hio::HostStream) -> Result<(), Failure> {
         init_stack.max(replay_stack),
         stack::capacity()
     )?;
-    writeln!(out, "end states {} transmits {}", summary.states, summary.transmits)?;
+    writeln!(
+        out,
+        "end states {} transmits {}",
+        summary.states, summary.transmits
+    )?;
     let _ = meter.stop();
     Ok(())
 }

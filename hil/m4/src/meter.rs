@@ -59,7 +59,11 @@ impl Meter {
         // A cleared counter reads 0 until its first clock reloads it (without a wrap or an
         // exception); counting starts from that reload.
         while SYST::get_current() == 0 {}
-        Meter { syst, instructions_per_tick: 0, overhead_ticks: 0 }
+        Meter {
+            syst,
+            instructions_per_tick: 0,
+            overhead_ticks: 0,
+        }
     }
 
     /// SysTick ticks since [`Meter::start`], wraps included.
@@ -82,8 +86,16 @@ impl Meter {
         let end = self.ticks();
         self.overhead_ticks = end - start;
         let (instructions, ticks) = self.time_loop(CALIBRATION_LOOPS);
-        self.instructions_per_tick = if ticks == 0 { 0 } else { (instructions + ticks / 2) / ticks };
-        Calibration { instructions, ticks, instructions_per_tick: self.instructions_per_tick }
+        self.instructions_per_tick = if ticks == 0 {
+            0
+        } else {
+            (instructions + ticks / 2) / ticks
+        };
+        Calibration {
+            instructions,
+            ticks,
+            instructions_per_tick: self.instructions_per_tick,
+        }
     }
 
     /// Time a loop long enough for the 24-bit counter to wrap at least once; `Ok` with its
@@ -116,7 +128,10 @@ impl Meter {
             );
         }
         let end = self.ticks();
-        (2 * u64::from(iterations), (end - start).saturating_sub(self.overhead_ticks))
+        (
+            2 * u64::from(iterations),
+            (end - start).saturating_sub(self.overhead_ticks),
+        )
     }
 
     /// Instructions between two [`Meter::ticks`] readings, less the cost of reading.
