@@ -11,18 +11,18 @@ struct Step {
     args: Vec<&'static str>,
 }
 
-/// Run fmt, clippy, the workspace tests, the doc tests, then `cargo xtask qemu`; every step runs,
-/// and the command fails naming each step that failed.
+/// Run fmt, clippy, the workspace tests (nextest when installed), the doc tests, then
+/// `cargo xtask qemu`; every step runs, and the command fails naming each step that failed.
 pub fn run(root: &Path) -> Result<()> {
     let tests = if crate::tools::on_path("cargo-nextest", "cargo-nextest").is_ok() {
         Step {
             name: "workspace tests (nextest)",
-            args: vec!["nextest", "run", "--workspace"],
+            args: vec!["nextest", "run", "--workspace", "--no-fail-fast"],
         }
     } else {
         Step {
             name: "workspace tests",
-            args: vec!["test", "--workspace"],
+            args: vec!["test", "--workspace", "--no-fail-fast"],
         }
     };
     let steps = [
@@ -71,6 +71,12 @@ pub fn run(root: &Path) -> Result<()> {
             }
         }
     }
+    // The plain closing line CI reads: steps, not tests (each runner printed its own counts).
+    println!(
+        "steps: {} passed, {} failed",
+        steps.len() - failed.len(),
+        failed.len()
+    );
     if !failed.is_empty() {
         bail!(
             "{} of {} steps failed: {}",
