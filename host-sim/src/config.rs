@@ -14,6 +14,7 @@ use crate::metrics::MetricsConfig;
 use crate::protocols::etsi::EtsiConfig;
 use crate::protocols::ProtocolKind;
 use crate::sensors::CameraConfig;
+use crate::traffic::TrafficConfig;
 
 /// Where road-user states come from (`--traffic`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -69,6 +70,8 @@ pub struct RunConfig {
     pub fcd: Option<PathBuf>,
     /// Model blob of the firmware's DQN, for `protocol = "drl"`.
     pub model: Option<PathBuf>,
+    /// The built-in traffic model (`[traffic_model]`); its `connected` is always `vehicles`.
+    pub traffic_model: TrafficConfig,
     /// The roof cameras and their detector (`[sensors]`).
     pub sensors: CameraConfig,
     /// The V2X channel.
@@ -93,6 +96,10 @@ impl Default for RunConfig {
             routes: None,
             fcd: None,
             model: None,
+            traffic_model: TrafficConfig {
+                connected: 200,
+                ..TrafficConfig::default()
+            },
             sensors: CameraConfig::default(),
             channel: ChannelConfig::default(),
             etsi: EtsiConfig::default(),

@@ -124,7 +124,7 @@ pub struct TickInput<'a> {
     /// Attempted BSM receptions.
     pub bsm_receptions: &'a [Reception],
     /// The channel load λ·s/(γ·τ) of this tick.
-    pub channel_load: f32,
+    pub channel_load: f64,
 }
 
 /// One row of `ticks.csv`.
@@ -149,7 +149,7 @@ pub struct TickRow {
     /// Of those, delivered.
     pub cpm_delivered: u64,
     /// Channel load of the tick.
-    pub channel_load: f32,
+    pub channel_load: f64,
     /// Detection ratio of this tick alone (empty when no road user was within range).
     pub detection_ratio: Option<f64>,
     /// EAR of this tick alone.
@@ -198,7 +198,7 @@ pub struct Metrics {
     bsm_attempted: u64,
     bsm_delivered: u64,
     channel_load_sum: f64,
-    channel_load_max: f32,
+    channel_load_max: f64,
     psi: [u64; PSI_LEVELS],
     aoi: Vec<u64>,
 }
@@ -249,7 +249,7 @@ impl Metrics {
         let counts = self.evaluate(input);
         let mut row = TickRow {
             tick: t,
-            time_s: f64::from(t + 1) * 0.1,
+            time_s: summary::round6(f64::from(t + 1) * 0.1),
             agents: input.agents.len(),
             connected: input.vehicles.len(),
             cpms: input.cpms.len(),
@@ -257,7 +257,7 @@ impl Metrics {
             cpm_bytes: 0,
             cpm_receptions: 0,
             cpm_delivered: 0,
-            channel_load: input.channel_load,
+            channel_load: summary::round6(input.channel_load),
             detection_ratio: None,
             ear: None,
             mean_psi: None,
@@ -305,15 +305,17 @@ impl Metrics {
         self.vehicle_ticks += input.vehicles.len() as u64;
         if !input.vehicles.is_empty() {
             self.ticks_with_vehicles += 1;
-            self.channel_load_sum += f64::from(input.channel_load);
+            self.channel_load_sum += input.channel_load;
             self.channel_load_max = self.channel_load_max.max(input.channel_load);
-            row.mean_psi = Some(psi_sum as f64 / input.vehicles.len() as f64);
+            row.mean_psi = Some(summary::round6(
+                psi_sum as f64 / input.vehicles.len() as f64,
+            ));
         }
         self.cpms += input.cpms.len() as u64;
         self.objects += row.objects;
         self.cpm_bytes += row.cpm_bytes;
-        row.detection_ratio = ratio(known, truth);
-        row.ear = ratio(ear_known, truth);
+        row.detection_ratio = ratio(known, truth).map(summary::round6);
+        row.ear = ratio(ear_known, truth).map(summary::round6);
         row
     }
 

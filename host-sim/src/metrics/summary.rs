@@ -146,7 +146,7 @@ pub(super) fn summarise(m: &Metrics) -> MetricsSummary {
         objects_sent: m.objects,
         channel_load: (m.ticks_with_vehicles > 0)
             .then(|| round6(m.channel_load_sum / m.ticks_with_vehicles as f64)),
-        channel_load_max: round6(f64::from(m.channel_load_max)),
+        channel_load_max: round6(m.channel_load_max),
         ear: round6_opt(ratio(m.ear_known, m.truth)),
         psi_distribution,
         aoi: AgeOfInformation {

@@ -349,7 +349,7 @@ impl<'a> Simulation<'a> {
             cpms: &cpms,
             cpm_receptions: &cpm_receptions,
             bsm_receptions: &bsm_receptions,
-            channel_load: outcome.mean_load as f32,
+            channel_load: outcome.mean_load,
         });
         self.tick += 1;
         Ok(Some(row))

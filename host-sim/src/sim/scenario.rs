@@ -9,6 +9,7 @@
 
 use crate::config::{RunConfig, TrafficKind};
 use crate::sumo::{self, FcdOptions, FcdTraffic, SumoOptions, TraciTraffic};
+use crate::traffic::{BuiltinTraffic, TrafficConfig};
 use crate::world::{Map, TrafficSource};
 
 use super::SimError;
@@ -28,10 +29,19 @@ fn world_error(what: &str, e: impl std::fmt::Display) -> SimError {
 /// Build the world of `config` (validated).
 pub fn build_world(config: &RunConfig) -> Result<World, SimError> {
     match config.traffic {
-        TrafficKind::Builtin => Err(SimError::NotAvailable {
-            kind: "builtin",
-            why: "the built-in maps and traffic model are not in this build yet".into(),
-        }),
+        TrafficKind::Builtin => {
+            let map = crate::map::builtin(&config.map).map_err(|e| world_error("map", e))?;
+            let traffic_config = TrafficConfig {
+                connected: config.vehicles,
+                ..config.traffic_model.clone()
+            };
+            let traffic = BuiltinTraffic::new(&map, &traffic_config, config.seed)
+                .map_err(|e| world_error("traffic_model", e))?;
+            Ok(World {
+                map,
+                traffic: Box::new(traffic),
+            })
+        }
         TrafficKind::Sumo => {
             let net = required(&config.net, "net")?;
             let map = sumo::read_net(net, config.additional.as_deref())
