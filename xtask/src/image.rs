@@ -14,6 +14,9 @@ pub const TARGET: &str = "thumbv7em-none-eabihf";
 pub const ASSETS_ENV: &str = "CIVS_M4_ASSETS";
 
 /// Build `hil/m4` in release mode with its assets; returns the ELF path.
+///
+/// Not `--locked`: `hil/m4/Cargo.lock` is committed, but a dependency the firmware gains later
+/// must not break the run (every version is pinned with `=` anyway).
 pub fn build(root: &Path, tools: &CrossTools, assets: &Path, target_dir: &Path) -> Result<PathBuf> {
     let manifest = root.join("hil/m4/Cargo.toml");
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
@@ -22,7 +25,6 @@ pub fn build(root: &Path, tools: &CrossTools, assets: &Path, target_dir: &Path) 
         .args([
             "build",
             "--release",
-            "--locked",
             "--target",
             TARGET,
             "--manifest-path",
