@@ -20,7 +20,7 @@ use std::time::Duration;
 
 use super::agents::{kind_of_vclass, AgentTracker, RawState};
 use super::install::{find_sumo, SumoInstall};
-use super::net::read_net_info;
+use super::net::read_roads;
 use super::process::{self, StderrTail};
 use super::traci::{self, Command, Connection, Reply, SubscriptionResult, Value};
 use super::trips::{write_random_trips, TripSpec};
@@ -257,9 +257,9 @@ impl TraciTraffic {
                     }
                 }
                 traci::CMD_SUBSCRIBE_VEHICLE_VARIABLE => {
-                    states.push(raw_state(&sub, false).map_err(|d| r.malformed(d))?)
+                    states.extend(raw_state(&sub, false).map_err(|d| r.malformed(d))?)
                 }
-                _ => states.push(raw_state(&sub, true).map_err(|d| r.malformed(d))?),
+                _ => states.extend(raw_state(&sub, true).map_err(|d| r.malformed(d))?),
             }
         }
         if r.remaining() != 0 {
@@ -290,7 +290,7 @@ impl TraciTraffic {
             for (id, _) in &subscribe {
                 r.status(*id)?;
                 let sub = r.subscription()?;
-                states.push(
+                states.extend(
                     raw_state(&sub, *id == traci::CMD_SUBSCRIBE_PERSON_VARIABLE)
                         .map_err(|d| r.malformed(d))?,
                 );
@@ -300,8 +300,10 @@ impl TraciTraffic {
     }
 }
 
-/// The raw state in one vehicle or person subscription result.
-fn raw_state(sub: &SubscriptionResult, person: bool) -> Result<RawState, String> {
+/// The raw state in one vehicle or person subscription result; `None` while the road user is
+/// off the road (teleporting, parked off-lane, or riding inside a vehicle): SUMO then reports
+/// [`traci::INVALID_DOUBLE`] as its position, and its FCD output omits it too.
+fn raw_state(sub: &SubscriptionResult, person: bool) -> Result<Option<RawState>, String> {
     let mut s = RawState {
         person,
         name: sub.object.clone(),
@@ -357,10 +359,13 @@ fn raw_state(sub: &SubscriptionResult, person: bool) -> Result<RawState, String>
             ));
         }
     }
+    if s.x <= traci::INVALID_DOUBLE || s.y <= traci::INVALID_DOUBLE {
+        return Ok(None);
+    }
     if let Some(c) = vclass {
         s.kind = kind_of_vclass(&c);
     }
-    Ok(s)
+    Ok(Some(s))
 }
 
 impl TrafficSource for TraciTraffic {
@@ -424,7 +429,7 @@ fn routes_for(opts: &SumoOptions) -> Result<(Vec<PathBuf>, Option<PathBuf>), Sum
         path: dir.clone(),
         source,
     })?;
-    let net = read_net_info(&opts.net, None)?;
+    let net = read_roads(&opts.net)?;
     let file = dir.join("civs-trips.rou.xml");
     write_random_trips(&net, &opts.trips, opts.seed, &file)?;
     Ok((vec![file], temp))

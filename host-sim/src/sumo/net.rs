@@ -99,13 +99,27 @@ pub struct NetInfo {
 /// Read a SUMO network and, optionally, an additional file with `<poly>`/`<poi>` occluders.
 ///
 /// Without an additional file, occluders are placed along the roads deterministically
-/// ([`occluders::place_along_roads`]).
+/// ([`occluders::place_along_roads`], inside the bounding box of the lanes and junctions).
+/// The map's bounds cover lanes, junction centres and obstacles.
 pub fn read_net(net: &Path, additional: Option<&Path>) -> Result<Map, SumoError> {
     read_net_info(net, additional).map(|info| info.map)
 }
 
 /// [`read_net`], also returning the net offset and the edges.
 pub fn read_net_info(net: &Path, additional: Option<&Path>) -> Result<NetInfo, SumoError> {
+    let mut info = read_roads(net)?;
+    let map = &mut info.map;
+    map.obstacles = match additional {
+        Some(path) => poly::read_obstacles(path)?,
+        None => occluders::place_along_roads(&map.lanes, map.bounds),
+    };
+    let obstacle_points = map.obstacles.iter().flat_map(|o| o.outline.iter().copied());
+    map.bounds = bounds_of(obstacle_points.chain([map.bounds.0, map.bounds.1]));
+    Ok(info)
+}
+
+/// The roads only: lanes, junctions and edges, no obstacles; bounds of lanes and junctions.
+pub fn read_roads(net: &Path) -> Result<NetInfo, SumoError> {
     let mut file = XmlFile::open(net)?;
     let mut lanes = Vec::new();
     let mut junctions = Vec::new();
@@ -190,24 +204,18 @@ pub fn read_net_info(net: &Path, additional: Option<&Path>) -> Result<NetInfo, S
             detail: "the network has no lanes outside junctions".into(),
         });
     }
-    let lane_bounds = bounds_of(lanes.iter().flat_map(|l| l.shape.iter().copied()));
-    let obstacles = match additional {
-        Some(path) => poly::read_obstacles(path)?,
-        None => occluders::place_along_roads(&lanes, lane_bounds),
-    };
     let bounds = bounds_of(
         lanes
             .iter()
             .flat_map(|l| l.shape.iter().copied())
-            .chain(junctions.iter().map(|j| j.center))
-            .chain(obstacles.iter().flat_map(|o| o.outline.iter().copied())),
+            .chain(junctions.iter().map(|j| j.center)),
     );
     let map = Map {
         name: map_name(net),
         bounds,
         lanes,
         junctions,
-        obstacles,
+        obstacles: Vec::new(),
     };
     Ok(NetInfo {
         map,

@@ -64,8 +64,10 @@ pub const TYPE_STRING: u8 = 0x0C;
 /// Type tag: string list.
 pub const TYPE_STRINGLIST: u8 = 0x0E;
 
-/// `begin`/`end` of a subscription that lasts the whole run (TraCI's `INVALID_DOUBLE_VALUE`).
-pub const ALWAYS: f64 = -1_073_741_824.0;
+/// TraCI's `INVALID_DOUBLE_VALUE`: "no value" (e.g. the position of a teleporting vehicle).
+pub const INVALID_DOUBLE: f64 = -1_073_741_824.0;
+/// `begin`/`end` of a subscription that lasts the whole run (`INVALID_DOUBLE_VALUE`).
+pub const ALWAYS: f64 = INVALID_DOUBLE;
 
 /// A human name of a command id, for error messages.
 pub fn command_name(id: u8) -> &'static str {
