@@ -15,7 +15,11 @@ fn agent(id: u32, kind: AgentKind, x: f32) -> Agent {
     Agent {
         id,
         kind,
-        pose: Pose { x, y: 0.0, heading: 0.0 },
+        pose: Pose {
+            x,
+            y: 0.0,
+            heading: 0.0,
+        },
         speed: 0.0,
         acceleration: 0.0,
         length: 4.54,
@@ -34,20 +38,43 @@ fn world() -> Vec<Agent> {
 }
 
 fn vehicle(id: u32, detected: &[u32], psi: u8) -> VehicleTick {
-    VehicleTick { id, detected: detected.to_vec(), psi }
+    VehicleTick {
+        id,
+        detected: detected.to_vec(),
+        psi,
+    }
 }
 
 fn rx(sender: u32, receiver: u32, distance_m: f32, delivered: bool) -> Reception {
-    Reception { index: 0, sender, receiver, distance_m, delivered }
+    Reception {
+        index: 0,
+        sender,
+        receiver,
+        distance_m,
+        delivered,
+    }
 }
 
 /// Tick 0: A sees nothing, B sees D and C and sends a CPM with both (121 + 2 × 35 = 191 bytes),
 /// delivered to A (50 m), lost at E (260 m), and an attempt at 310 m (beyond the PRR range).
 /// BSMs: B's reaches A; A's is lost at B.
 fn busy_tick(metrics: &mut Metrics, agents: &[Agent]) -> civs_sim::metrics::TickRow {
-    let vehicles = [vehicle(1, &[], 2), vehicle(2, &[4, 3], 1), vehicle(5, &[], 1)];
-    let cpms = [SentCpm { sender: 2, bytes: 191, objects: 2, agents: vec![4, 3] }];
-    let cpm_receptions = [rx(2, 1, 50.0, true), rx(2, 5, 260.0, false), rx(2, 9, 310.0, false)];
+    let vehicles = [
+        vehicle(1, &[], 2),
+        vehicle(2, &[4, 3], 1),
+        vehicle(5, &[], 1),
+    ];
+    let cpms = [SentCpm {
+        sender: 2,
+        bytes: 191,
+        objects: 2,
+        agents: vec![4, 3],
+    }];
+    let cpm_receptions = [
+        rx(2, 1, 50.0, true),
+        rx(2, 5, 260.0, false),
+        rx(2, 9, 310.0, false),
+    ];
     let bsm_receptions = [rx(2, 1, 50.0, true), rx(1, 2, 50.0, false)];
     metrics.record_tick(&TickInput {
         tick: 0,
@@ -91,8 +118,11 @@ fn one_tick_by_hand() {
     assert_eq!(s.packet_reception_ratio, Some(0.5));
     assert_eq!(row.cpm_receptions, 2);
     assert_eq!(row.cpm_delivered, 1);
-    let bins: Vec<(f64, f64, u64, Option<f64>)> =
-        s.prr_by_distance.iter().map(|b| (b.from_m, b.to_m, b.attempted, b.prr)).collect();
+    let bins: Vec<(f64, f64, u64, Option<f64>)> = s
+        .prr_by_distance
+        .iter()
+        .map(|b| (b.from_m, b.to_m, b.attempted, b.prr))
+        .collect();
     assert_eq!(
         bins,
         vec![
@@ -126,7 +156,11 @@ fn cpm_knowledge_lasts_the_window_and_ages() {
     busy_tick(&mut m, &agents);
     // Ticks 1–9: A still knows C from the CPM received at tick 0 (t − 0 < W = 10) → 1 of 5.
     for t in 1..10 {
-        assert_eq!(quiet_tick(&mut m, &agents, t).detection_ratio, Some(0.2), "tick {t}");
+        assert_eq!(
+            quiet_tick(&mut m, &agents, t).detection_ratio,
+            Some(0.2),
+            "tick {t}"
+        );
     }
     // Tick 10: t − 0 = W, forgotten.
     assert_eq!(quiet_tick(&mut m, &agents, 10).detection_ratio, Some(0.0));
@@ -138,7 +172,10 @@ fn cpm_knowledge_lasts_the_window_and_ages() {
     assert_eq!(s.aoi.p50_ms, Some(400.0));
     assert_eq!(s.aoi.p95_ms, Some(900.0));
     // Over 11 ticks: known (3 + 9 × 1 + 0) / truth (11 × 5) = 12 / 55.
-    assert_eq!(s.detection_ratio, Some((12.0f64 / 55.0 * 1e6).round() / 1e6));
+    assert_eq!(
+        s.detection_ratio,
+        Some((12.0f64 / 55.0 * 1e6).round() / 1e6)
+    );
     // Channel load: mean of 0.25 and ten zeros.
     assert_eq!(s.channel_load, Some(0.022727));
 }

@@ -10,12 +10,24 @@ use civs_sim::sim::{run_in_world, write_outputs, RunResult};
 use common::{open_map, RoadTraffic};
 
 fn config(protocol: ProtocolKind) -> RunConfig {
-    RunConfig { vehicles: 12, duration: 5.0, protocol, seed: 7, ..RunConfig::default() }
+    RunConfig {
+        vehicles: 12,
+        duration: 5.0,
+        protocol,
+        seed: 7,
+        ..RunConfig::default()
+    }
 }
 
 fn run(config: &RunConfig) -> RunResult {
     let map = open_map();
-    run_in_world(config, &map, Box::new(RoadTraffic::new(12, 3, 20)), &mut |_, _| {}).unwrap()
+    run_in_world(
+        config,
+        &map,
+        Box::new(RoadTraffic::new(12, 3, 20)),
+        &mut |_, _| {},
+    )
+    .unwrap()
 }
 
 fn without_wall_time(mut r: RunResult) -> RunResult {
@@ -30,7 +42,10 @@ fn same_seed_same_run_and_threads_do_not_matter() {
     let b = without_wall_time(run(&c));
     assert_eq!(a.report, b.report);
     assert_eq!(a.rows, b.rows);
-    let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let c1 = one_thread.install(|| without_wall_time(run(&c)));
     assert_eq!(a.report, c1.report);
     assert_eq!(a.rows, c1.rows);
@@ -59,7 +74,11 @@ fn periodic_run_counts_add_up() {
     let bytes: u64 = r.rows.iter().map(|row| row.cpm_bytes).sum();
     let objects: u64 = r.rows.iter().map(|row| row.objects).sum();
     let headers = bytes - 35 * objects - 121 * cpms as u64;
-    assert_eq!(headers % 35, 0, "only whole sensor-information containers remain");
+    assert_eq!(
+        headers % 35,
+        0,
+        "only whole sensor-information containers remain"
+    );
     // Cooperation can only add to what the own cameras see.
     assert!(s.detection_ratio.unwrap() >= s.detection_ratio_local.unwrap());
     assert!(s.packet_reception_ratio.unwrap() > 0.0);
@@ -83,7 +102,10 @@ fn drl_runs_the_firmware_on_a_random_blob() {
     let blob = civs_model::random_blob(3, 16, false).unwrap();
     let path = dir.path().join("random.blob");
     std::fs::write(&path, blob).unwrap();
-    let c = RunConfig { model: Some(path), ..config(ProtocolKind::Drl) };
+    let c = RunConfig {
+        model: Some(path),
+        ..config(ProtocolKind::Drl)
+    };
     let a = without_wall_time(run(&c));
     assert_eq!(a.report.protocol, "drl");
     let cpms = a.report.metrics.cpms_per_vehicle_per_s.unwrap();
@@ -96,11 +118,18 @@ fn drl_with_a_corrupt_blob_fails_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.blob");
     std::fs::write(&path, b"not a model").unwrap();
-    let c = RunConfig { model: Some(path), ..config(ProtocolKind::Drl) };
+    let c = RunConfig {
+        model: Some(path),
+        ..config(ProtocolKind::Drl)
+    };
     let map = open_map();
-    let err = run_in_world(&c, &map, Box::new(RoadTraffic::new(2, 0, 0)), &mut |_, _| {})
-        .err()
-        .expect("a corrupt blob is refused");
+    let err = run_in_world(
+        &c,
+        &map,
+        Box::new(RoadTraffic::new(2, 0, 0)),
+        &mut |_, _| {},
+    )
+    .expect_err("a corrupt blob is refused");
     assert!(err.to_string().contains("bad.blob"), "{err}");
 }
 
@@ -111,8 +140,15 @@ fn outputs_are_written_and_the_config_reruns() {
     let dir = tempfile::tempdir().unwrap();
     write_outputs(dir.path(), &c, &r.rows, &r.report).unwrap();
     let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("metrics.json")).unwrap()).unwrap();
-    for key in ["detection_ratio", "packet_reception_ratio", "objects_per_vehicle_per_s", "wall_seconds", "aoi"] {
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("metrics.json")).unwrap())
+            .unwrap();
+    for key in [
+        "detection_ratio",
+        "packet_reception_ratio",
+        "objects_per_vehicle_per_s",
+        "wall_seconds",
+        "aoi",
+    ] {
         assert!(json.get(key).is_some(), "metrics.json lacks {key}");
     }
     let csv = std::fs::read_to_string(dir.path().join("ticks.csv")).unwrap();
@@ -120,5 +156,8 @@ fn outputs_are_written_and_the_config_reruns() {
     assert!(csv.starts_with("tick,time_s,agents,connected,cpms,"));
     let again = RunConfig::from_file(&dir.path().join("config.toml")).unwrap();
     assert_eq!(again, c);
-    assert!(!dir.path().join("metrics.tmp").exists(), "no temporary left behind");
+    assert!(
+        !dir.path().join("metrics.tmp").exists(),
+        "no temporary left behind"
+    );
 }

@@ -153,11 +153,7 @@ impl<'a> Simulation<'a> {
     ) -> Result<Self, SimError> {
         let channel = Channel::new(config.channel, config.seed)
             .map_err(|e| SimError::Channel(e.to_string()))?;
-        let obu = ObuConfig {
-            gamma_bps: config.channel.gamma_bps,
-            tau_s: config.channel.tau_s,
-            ..ObuConfig::PAPER
-        };
+        let obu = obu_config(config);
         Ok(Simulation {
             traffic,
             sensing: SensingWorld::new(map),
@@ -373,6 +369,19 @@ impl<'a> Simulation<'a> {
     }
 }
 
+/// The OBU parameters of a run: the paper's, with the channel's γ and τ.
+pub fn obu_config(config: &RunConfig) -> ObuConfig {
+    // `Into<f64>` then `as f32`: the channel keeps its parameters in f32 or f64.
+    fn narrow(x: impl Into<f64>) -> f32 {
+        x.into() as f32
+    }
+    ObuConfig {
+        gamma_bps: narrow(config.channel.gamma_bps),
+        tau_s: narrow(config.channel.tau_s),
+        ..ObuConfig::PAPER
+    }
+}
+
 /// A connected vehicle's BSM at tick `t`.
 fn own_bsm(a: &Agent, t: u32) -> Bsm {
     Bsm {
@@ -440,11 +449,7 @@ pub fn run_in_world(
         (Some(bytes), Some(path)) => Some(Model::from_blob(bytes, &path.display().to_string())?),
         _ => None,
     };
-    let obu = ObuConfig {
-        gamma_bps: config.channel.gamma_bps,
-        tau_s: config.channel.tau_s,
-        ..ObuConfig::PAPER
-    };
+    let obu = obu_config(config);
     let factory = ProtocolFactory::new(config.protocol, config, obu, model)?;
     let mut sim = Simulation::new(map, traffic, config, factory)?;
     let total = config.ticks();

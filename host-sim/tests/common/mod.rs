@@ -7,7 +7,11 @@ use civs_sim::world::{Agent, AgentKind, Map, TrafficError, TrafficSource};
 
 /// A 600 m × 20 m open area with no roads modelled and no occluders.
 pub fn open_map() -> Map {
-    Map { name: "open-road".into(), bounds: ((0.0, -10.0), (600.0, 10.0)), ..Map::default() }
+    Map {
+        name: "open-road".into(),
+        bounds: ((0.0, -10.0), (600.0, 10.0)),
+        ..Map::default()
+    }
 }
 
 /// `connected` cars in two lanes (y = ±2 m), 15 m apart, driving east at 10 m/s, plus a
@@ -28,7 +32,11 @@ impl RoadTraffic {
             agents.push(Agent {
                 id: i + 1,
                 kind: AgentKind::ConnectedCar,
-                pose: Pose { x: 15.0 * i as f32, y: if i % 2 == 0 { -2.0 } else { 2.0 }, heading: 0.0 },
+                pose: Pose {
+                    x: 15.0 * i as f32,
+                    y: if i % 2 == 0 { -2.0 } else { 2.0 },
+                    heading: 0.0,
+                },
                 speed: 10.0,
                 acceleration: 0.0,
                 length: 4.54,
@@ -39,14 +47,23 @@ impl RoadTraffic {
             agents.push(Agent {
                 id: 1000 + j,
                 kind: AgentKind::Pedestrian,
-                pose: Pose { x: 40.0 * j as f32, y: 7.0, heading: 0.0 },
+                pose: Pose {
+                    x: 40.0 * j as f32,
+                    y: 7.0,
+                    heading: 0.0,
+                },
                 speed: 0.0,
                 acceleration: 0.0,
                 length: 0.5,
                 width: 0.5,
             });
         }
-        RoadTraffic { agents, tick: 0, leaver, leave_after }
+        RoadTraffic {
+            agents,
+            tick: 0,
+            leaver,
+            leave_after,
+        }
     }
 }
 
