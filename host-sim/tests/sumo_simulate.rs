@@ -1,0 +1,127 @@
+//! `civs simulate` end to end on SUMO traffic: live over TraCI, replayed from FCD, and without
+//! SUMO installed.
+
+mod sumo_common;
+
+use std::path::Path;
+use std::process::Command;
+
+use civs_sim::sumo::net::read_net_info;
+use civs_sim::sumo::trips::write_random_trips;
+use civs_sim::sumo::TripSpec;
+
+fn civs() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_civs"))
+}
+
+fn metrics(out: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json written");
+    serde_json::from_str(&text).expect("metrics.json is JSON")
+}
+
+fn check_metrics(m: &serde_json::Value, vehicles: u64) {
+    for key in ["detection_ratio", "packet_reception_ratio", "objects_per_vehicle_per_s", "cpms_per_vehicle_per_s", "mean_cpm_bytes", "channel_load"] {
+        assert!(m[key].is_number(), "{key} missing in {m}");
+    }
+    let dr = m["detection_ratio"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&dr), "detection ratio {dr}");
+    assert_eq!(m["vehicles"].as_u64(), Some(vehicles), "{m}");
+    assert!(m["cpms_per_vehicle_per_s"].as_f64().unwrap() > 0.0, "periodic CPMs are sent: {m}");
+}
+
+#[test]
+fn civs_simulate_runs_on_sumo_over_traci_and_on_its_fcd_trace() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let routes = dir.path().join("trips.rou.xml");
+    let spec = TripSpec { connected: 20, duration_s: 10.0, depart_interval_s: 0.1, ..TripSpec::default() };
+    write_random_trips(&read_net_info(&net, None).unwrap(), &spec, 3, &routes).unwrap();
+
+    let live = dir.path().join("live");
+    let out = civs()
+        .args(["simulate", "--traffic", "sumo", "--vehicles", "20", "--duration", "5", "--protocol", "periodic", "--seed", "3"])
+        .arg("--net")
+        .arg(&net)
+        .arg("--routes")
+        .arg(&routes)
+        .arg("--out")
+        .arg(&live)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "civs simulate --traffic sumo failed: {}", String::from_utf8_lossy(&out.stderr));
+    check_metrics(&metrics(&live), 20);
+
+    // The same scenario as a trace.
+    let fcd = dir.path().join("fcd.xml");
+    let status = Command::new(&install.sumo)
+        .arg("-n")
+        .arg(&net)
+        .arg("-r")
+        .arg(&routes)
+        .args(["--step-length", "0.1", "--seed", "3", "--no-step-log", "true", "--end", "10"])
+        .arg("--fcd-output")
+        .arg(&fcd)
+        .output()
+        .unwrap()
+        .status;
+    assert!(status.success());
+    let replay = dir.path().join("replay");
+    let out = civs()
+        .args(["simulate", "--traffic", "fcd", "--vehicles", "20", "--duration", "5", "--protocol", "periodic", "--seed", "3"])
+        .arg("--net")
+        .arg(&net)
+        .arg("--fcd")
+        .arg(&fcd)
+        .arg("--routes")
+        .arg(&routes)
+        .arg("--out")
+        .arg(&replay)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "civs simulate --traffic fcd failed: {}", String::from_utf8_lossy(&out.stderr));
+    check_metrics(&metrics(&replay), 20);
+}
+
+#[test]
+fn civs_simulate_generates_random_trips_without_routes() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let out_dir = dir.path().join("run");
+    let out = civs()
+        .args(["simulate", "--traffic", "sumo", "--vehicles", "15", "--duration", "3", "--protocol", "etsi"])
+        .arg("--net")
+        .arg(&net)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "civs simulate --traffic sumo without --routes failed: {}", String::from_utf8_lossy(&out.stderr));
+    check_metrics(&metrics(&out_dir), 15);
+}
+
+#[test]
+fn without_sumo_civs_says_how_to_install_it_and_writes_no_metrics() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let empty = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("run");
+    let out = civs()
+        .args(["simulate", "--traffic", "sumo", "--vehicles", "5", "--duration", "1"])
+        .arg("--net")
+        .arg(&net)
+        .arg("--routes")
+        .arg(&net) // never read: SUMO is not found first
+        .arg("--out")
+        .arg(&out_dir)
+        .env_remove("SUMO_HOME")
+        .env("PATH", empty.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("SUMO not found") && stderr.contains("pip install eclipse-sumo==1.28.0"), "{stderr}");
+    assert!(!out_dir.join("metrics.json").exists(), "no metrics for a run that did not happen");
+}
