@@ -51,13 +51,17 @@ impl FloatModel {
     }
 
     /// `[Q(Transmit), Q(Discard)]` for one input state.
+    ///
+    /// # Panics
+    /// If a layer's parameter count differs from the architecture (a model from
+    /// [`FloatModel::random`] or accepted by [`crate::quantize()`] never does).
     pub fn forward(&self, input: &[f32; INPUT_LEN]) -> [f32; 2] {
         let trace = self.forward_trace(input);
         let q = &trace[LAYER_COUNT - 1];
         [q[0], q[1]]
     }
 
-    /// Every layer's output for one input state.
+    /// Every layer's output for one input state (panics as [`FloatModel::forward`]).
     pub fn forward_trace(&self, input: &[f32; INPUT_LEN]) -> Trace {
         let mut current: Vec<f32> = input.to_vec();
         let mut outputs: Vec<Vec<f32>> = Vec::with_capacity(LAYER_COUNT);
