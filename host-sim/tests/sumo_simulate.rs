@@ -20,13 +20,23 @@ fn metrics(out: &Path) -> serde_json::Value {
 }
 
 fn check_metrics(m: &serde_json::Value, vehicles: u64) {
-    for key in ["detection_ratio", "packet_reception_ratio", "objects_per_vehicle_per_s", "cpms_per_vehicle_per_s", "mean_cpm_bytes", "channel_load"] {
+    for key in [
+        "detection_ratio",
+        "packet_reception_ratio",
+        "objects_per_vehicle_per_s",
+        "cpms_per_vehicle_per_s",
+        "mean_cpm_bytes",
+        "channel_load",
+    ] {
         assert!(m[key].is_number(), "{key} missing in {m}");
     }
     let dr = m["detection_ratio"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&dr), "detection ratio {dr}");
     assert_eq!(m["vehicles"].as_u64(), Some(vehicles), "{m}");
-    assert!(m["cpms_per_vehicle_per_s"].as_f64().unwrap() > 0.0, "periodic CPMs are sent: {m}");
+    assert!(
+        m["cpms_per_vehicle_per_s"].as_f64().unwrap() > 0.0,
+        "periodic CPMs are sent: {m}"
+    );
 }
 
 #[test]
@@ -35,12 +45,29 @@ fn civs_simulate_runs_on_sumo_over_traci_and_on_its_fcd_trace() {
     let dir = tempfile::tempdir().unwrap();
     let net = sumo_common::grid_net(&install, dir.path());
     let routes = dir.path().join("trips.rou.xml");
-    let spec = TripSpec { connected: 20, duration_s: 10.0, depart_interval_s: 0.1, ..TripSpec::default() };
+    let spec = TripSpec {
+        connected: 20,
+        duration_s: 10.0,
+        depart_interval_s: 0.1,
+        ..TripSpec::default()
+    };
     write_random_trips(&read_net_info(&net, None).unwrap(), &spec, 3, &routes).unwrap();
 
     let live = dir.path().join("live");
     let out = civs()
-        .args(["simulate", "--traffic", "sumo", "--vehicles", "20", "--duration", "5", "--protocol", "periodic", "--seed", "3"])
+        .args([
+            "simulate",
+            "--traffic",
+            "sumo",
+            "--vehicles",
+            "20",
+            "--duration",
+            "5",
+            "--protocol",
+            "periodic",
+            "--seed",
+            "3",
+        ])
         .arg("--net")
         .arg(&net)
         .arg("--routes")
@@ -49,7 +76,11 @@ fn civs_simulate_runs_on_sumo_over_traci_and_on_its_fcd_trace() {
         .arg(&live)
         .output()
         .unwrap();
-    assert!(out.status.success(), "civs simulate --traffic sumo failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "civs simulate --traffic sumo failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     check_metrics(&metrics(&live), 20);
 
     // The same scenario as a trace.
@@ -59,7 +90,16 @@ fn civs_simulate_runs_on_sumo_over_traci_and_on_its_fcd_trace() {
         .arg(&net)
         .arg("-r")
         .arg(&routes)
-        .args(["--step-length", "0.1", "--seed", "3", "--no-step-log", "true", "--end", "10"])
+        .args([
+            "--step-length",
+            "0.1",
+            "--seed",
+            "3",
+            "--no-step-log",
+            "true",
+            "--end",
+            "10",
+        ])
         .arg("--fcd-output")
         .arg(&fcd)
         .output()
@@ -68,7 +108,19 @@ fn civs_simulate_runs_on_sumo_over_traci_and_on_its_fcd_trace() {
     assert!(status.success());
     let replay = dir.path().join("replay");
     let out = civs()
-        .args(["simulate", "--traffic", "fcd", "--vehicles", "20", "--duration", "5", "--protocol", "periodic", "--seed", "3"])
+        .args([
+            "simulate",
+            "--traffic",
+            "fcd",
+            "--vehicles",
+            "20",
+            "--duration",
+            "5",
+            "--protocol",
+            "periodic",
+            "--seed",
+            "3",
+        ])
         .arg("--net")
         .arg(&net)
         .arg("--fcd")
@@ -79,7 +131,11 @@ fn civs_simulate_runs_on_sumo_over_traci_and_on_its_fcd_trace() {
         .arg(&replay)
         .output()
         .unwrap();
-    assert!(out.status.success(), "civs simulate --traffic fcd failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "civs simulate --traffic fcd failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     check_metrics(&metrics(&replay), 20);
 }
 
@@ -90,14 +146,28 @@ fn civs_simulate_generates_random_trips_without_routes() {
     let net = sumo_common::grid_net(&install, dir.path());
     let out_dir = dir.path().join("run");
     let out = civs()
-        .args(["simulate", "--traffic", "sumo", "--vehicles", "15", "--duration", "3", "--protocol", "etsi"])
+        .args([
+            "simulate",
+            "--traffic",
+            "sumo",
+            "--vehicles",
+            "15",
+            "--duration",
+            "3",
+            "--protocol",
+            "etsi",
+        ])
         .arg("--net")
         .arg(&net)
         .arg("--out")
         .arg(&out_dir)
         .output()
         .unwrap();
-    assert!(out.status.success(), "civs simulate --traffic sumo without --routes failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "civs simulate --traffic sumo without --routes failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     check_metrics(&metrics(&out_dir), 15);
 }
 
@@ -109,7 +179,15 @@ fn without_sumo_civs_says_how_to_install_it_and_writes_no_metrics() {
     let empty = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("run");
     let out = civs()
-        .args(["simulate", "--traffic", "sumo", "--vehicles", "5", "--duration", "1"])
+        .args([
+            "simulate",
+            "--traffic",
+            "sumo",
+            "--vehicles",
+            "5",
+            "--duration",
+            "1",
+        ])
         .arg("--net")
         .arg(&net)
         .arg("--routes")
@@ -122,6 +200,92 @@ fn without_sumo_civs_says_how_to_install_it_and_writes_no_metrics() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(stderr.contains("SUMO not found") && stderr.contains("pip install eclipse-sumo==1.28.0"), "{stderr}");
-    assert!(!out_dir.join("metrics.json").exists(), "no metrics for a run that did not happen");
+    assert!(
+        stderr.contains("SUMO not found") && stderr.contains("pip install eclipse-sumo==1.28.0"),
+        "{stderr}"
+    );
+    assert!(
+        !out_dir.join("metrics.json").exists(),
+        "no metrics for a run that did not happen"
+    );
+}
+
+/// The pid of a child of `parent` whose command name starts with `sumo`, once it runs.
+fn sumo_child_of(parent: u32) -> Option<u32> {
+    for _ in 0..400 {
+        for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+            let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else {
+                continue;
+            };
+            // "pid (comm) state ppid …"; comm may contain spaces, so split at the last ')'.
+            let Some((head, tail)) = stat.rsplit_once(')') else {
+                continue;
+            };
+            let comm = head.split_once('(').map(|(_, c)| c).unwrap_or("");
+            let ppid = tail
+                .split_whitespace()
+                .nth(1)
+                .and_then(|p| p.parse::<u32>().ok());
+            if comm.starts_with("sumo") && ppid == Some(parent) {
+                return entry.file_name().to_string_lossy().parse().ok();
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    None
+}
+
+#[test]
+fn a_sumo_killed_mid_run_stops_civs_with_sumo_exited_and_no_metrics() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let routes = dir.path().join("trips.rou.xml");
+    let spec = TripSpec {
+        connected: 10,
+        duration_s: 3600.0,
+        depart_interval_s: 0.1,
+        ..TripSpec::default()
+    };
+    write_random_trips(&read_net_info(&net, None).unwrap(), &spec, 5, &routes).unwrap();
+    let out_dir = dir.path().join("run");
+    let child = civs()
+        .args([
+            "simulate",
+            "--traffic",
+            "sumo",
+            "--vehicles",
+            "10",
+            "--duration",
+            "3600",
+        ])
+        .arg("--net")
+        .arg(&net)
+        .arg("--routes")
+        .arg(&routes)
+        .arg("--out")
+        .arg(&out_dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let sumo = sumo_child_of(child.id()).expect("civs starts sumo as its child");
+    // Let it run a little, then pull the plug.
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    assert!(Command::new("kill")
+        .args(["-9", &sumo.to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "civs must fail when SUMO dies");
+    assert!(
+        stderr.contains("SUMO exited (killed by signal 9 (SIGKILL))"),
+        "{stderr}"
+    );
+    assert!(
+        !out_dir.join("metrics.json").exists(),
+        "no metrics.json for an interrupted run"
+    );
 }

@@ -235,3 +235,33 @@ fn a_missing_route_file_is_refused_before_sumo_starts() {
         "{err}"
     );
 }
+
+#[test]
+fn the_sumo_child_is_the_sumo_binary_and_is_gone_after_drop() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let mut opts = SumoOptions::new(&net);
+    opts.install = Some(install);
+    opts.trips = TripSpec {
+        connected: 3,
+        duration_s: 5.0,
+        ..TripSpec::default()
+    };
+    let mut traci = TraciTraffic::launch(&opts).unwrap();
+    traci.step(DT).unwrap();
+    let pid = traci.sumo_pid();
+    let proc_dir = std::path::PathBuf::from(format!("/proc/{pid}"));
+    // The child is SUMO itself, not a launcher script that would orphan it when killed.
+    let exe = std::fs::read_link(proc_dir.join("exe")).unwrap();
+    assert!(
+        exe.file_name()
+            .unwrap()
+            .to_string_lossy()
+            .starts_with("sumo"),
+        "child runs {}",
+        exe.display()
+    );
+    drop(traci);
+    assert!(!proc_dir.exists(), "SUMO (pid {pid}) still runs after drop");
+}

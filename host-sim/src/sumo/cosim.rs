@@ -399,10 +399,25 @@ impl TrafficSource for TraciTraffic {
     }
 }
 
+/// How long SUMO may take to finish its outputs after `close` before it is killed.
+const CLOSE_GRACE: Duration = Duration::from_secs(1);
+
 impl Drop for TraciTraffic {
+    /// Ask SUMO to close (it then flushes outputs such as an `--fcd-output`), give it
+    /// [`CLOSE_GRACE`], then kill it; always reap the child.
     fn drop(&mut self) {
         if let Ok(None) = self.child.try_wait() {
-            let _ = self.conn.send_only(&[Command::bare(traci::CMD_CLOSE)]);
+            let closed = self
+                .conn
+                .send_only(&[Command::bare(traci::CMD_CLOSE)])
+                .is_ok();
+            let start = std::time::Instant::now();
+            while closed && start.elapsed() < CLOSE_GRACE {
+                if !matches!(self.child.try_wait(), Ok(None)) {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
             let _ = self.child.kill();
         }
         let _ = self.child.wait();
