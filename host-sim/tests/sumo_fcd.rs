@@ -124,3 +124,20 @@ fn a_gap_between_timesteps_or_a_truncated_trace_is_an_error() {
         "FCD steps 0.100 s, but the simulation asked for a 0.050 s tick"
     );
 }
+
+#[test]
+fn a_gzipped_trace_is_refused_with_the_command_to_unpack_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fcd.xml.gz");
+    // The gzip magic (1f 8b), then anything.
+    std::fs::write(&path, [0x1f, 0x8b, 0x08, 0x00]).unwrap();
+    let err = FcdTraffic::open(&path, &FcdOptions::default())
+        .err()
+        .expect("gzip must be refused")
+        .to_string();
+    let p = path.display();
+    assert_eq!(
+        err,
+        format!("{p} is gzip-compressed; decompress it first (`gunzip -k {p}`)")
+    );
+}

@@ -55,10 +55,17 @@ impl XmlFile {
             path: path.to_path_buf(),
             source,
         })?;
-        let counting = LineCounting {
-            inner: BufReader::with_capacity(1 << 16, file),
-            newlines: 0,
-        };
+        let mut inner = BufReader::with_capacity(1 << 16, file);
+        let head = inner.fill_buf().map_err(|source| SumoError::File {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        if head.starts_with(&[0x1f, 0x8b]) {
+            return Err(SumoError::Compressed {
+                path: path.to_path_buf(),
+            });
+        }
+        let counting = LineCounting { inner, newlines: 0 };
         let mut reader = Reader::from_reader(counting);
         reader.config_mut().trim_text(true);
         Ok(XmlFile {
