@@ -66,7 +66,10 @@ fn octagon(c: Point, r: f32) -> Vec<Point> {
 }
 
 fn furniture(outline: Vec<Point>) -> Obstacle {
-    Obstacle { outline, class: Some(ObjectClass::StaticObstacle) }
+    Obstacle {
+        outline,
+        class: Some(ObjectClass::StaticObstacle),
+    }
 }
 
 /// Buildings filling the blocks, then furniture along the roads, in a fixed order.
@@ -84,7 +87,12 @@ pub fn place(spec: &GridSpec, segments: &[Segment]) -> Vec<Obstacle> {
         let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
         let d = ((b.0 - a.0) / len, (b.1 - a.1) / len);
         let right = (d.1, -d.0);
-        let at = |s: f32, side: f32| (a.0 + d.0 * s + right.0 * side, a.1 + d.1 * s + right.1 * side);
+        let at = |s: f32, side: f32| {
+            (
+                a.0 + d.0 * s + right.0 * side,
+                a.1 + d.1 * s + right.1 * side,
+            )
+        };
         let bus_stop_at = (index % 3 == 0).then_some(len * 0.5);
         // side = +1: right of a → b; -1: left of it (right of b → a).
         for side in [1.0f32, -1.0] {
@@ -93,7 +101,8 @@ pub fn place(spec: &GridSpec, segments: &[Segment]) -> Vec<Obstacle> {
             }
             let mut s = h + 4.0;
             while s <= len - h - 4.0 {
-                let near_stop = bus_stop_at.is_some_and(|m| (s - m).abs() < BUS_STOP_SIZE_M.0 * 0.5 + 1.0);
+                let near_stop =
+                    bus_stop_at.is_some_and(|m| (s - m).abs() < BUS_STOP_SIZE_M.0 * 0.5 + 1.0);
                 let draw = rng.gen::<f32>();
                 if !near_stop || side < 0.0 {
                     let c = at(s, side * kerb_offset);
@@ -107,9 +116,21 @@ pub fn place(spec: &GridSpec, segments: &[Segment]) -> Vec<Obstacle> {
             }
             // Sign plate on the right of the lane approaching the far junction: the a → b lane
             // approaches b (side +1), the b → a lane approaches a (side -1).
-            let (approached, s_sign) = if side > 0.0 { (seg.b, len - h - 2.0) } else { (seg.a, h + 2.0) };
-            if matches!(spec.control(approached), JunctionControl::StopSign | JunctionControl::TrafficLight) {
-                out.push(furniture(rect(at(s_sign, side * kerb_offset), d, SIGN_SIZE_M.1, SIGN_SIZE_M.0)));
+            let (approached, s_sign) = if side > 0.0 {
+                (seg.b, len - h - 2.0)
+            } else {
+                (seg.a, h + 2.0)
+            };
+            if matches!(
+                spec.control(approached),
+                JunctionControl::StopSign | JunctionControl::TrafficLight
+            ) {
+                out.push(furniture(rect(
+                    at(s_sign, side * kerb_offset),
+                    d,
+                    SIGN_SIZE_M.1,
+                    SIGN_SIZE_M.0,
+                )));
             }
             if let (Some(m), true) = (bus_stop_at, side > 0.0) {
                 let c = at(m, side * (road_half + 0.1 + BUS_STOP_SIZE_M.1 * 0.5));
@@ -168,7 +189,10 @@ fn buildings(spec: &GridSpec) -> Vec<Obstacle> {
                 let py0 = by0 + j as f32 * (hgt + BUILDING_GAP_M);
                 let (west, east, south, north) = (i == 0, i + 1 == nx, j == 0, j + 1 == ny);
                 let cut = [west && south, east && south, east && north, west && north];
-                out.push(Obstacle { outline: footprint(px0, py0, px0 + w, py0 + hgt, cut, c), class: None });
+                out.push(Obstacle {
+                    outline: footprint(px0, py0, px0 + w, py0 + hgt, cut, c),
+                    class: None,
+                });
             }
         }
     }

@@ -85,7 +85,12 @@ fn nearest_junction(map: &Map, p: Point) -> Option<(usize, f32)> {
     map.junctions
         .iter()
         .enumerate()
-        .map(|(k, j)| (k, ((j.center.0 - p.0).powi(2) + (j.center.1 - p.1).powi(2)).sqrt()))
+        .map(|(k, j)| {
+            (
+                k,
+                ((j.center.0 - p.0).powi(2) + (j.center.1 - p.1).powi(2)).sqrt(),
+            )
+        })
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
@@ -139,18 +144,30 @@ impl LaneGraph {
                 .map(|b| {
                     let t = &map.lanes[b].shape;
                     let angle = wrap_angle(heading(t[0], t[1]) - end_heading);
-                    Connection { to: b, junction: j, turn: classify_turn(angle), angle }
+                    Connection {
+                        to: b,
+                        junction: j,
+                        turn: classify_turn(angle),
+                        angle,
+                    }
                 })
                 .collect();
             if next.iter().any(|c| c.turn != Turn::UTurn) {
                 next.retain(|c| c.turn != Turn::UTurn);
             }
             if next.is_empty() {
-                return Err(MapError::NoSuccessor { lane: lane.id.clone(), junction: map.junctions[j].id.clone() });
+                return Err(MapError::NoSuccessor {
+                    lane: lane.id.clone(),
+                    junction: map.junctions[j].id.clone(),
+                });
             }
             next.sort_by(|x, y| x.angle.total_cmp(&y.angle));
             successors.push(next);
         }
-        Ok(LaneGraph { successors, start_junction, end_junction })
+        Ok(LaneGraph {
+            successors,
+            start_junction,
+            end_junction,
+        })
     }
 }

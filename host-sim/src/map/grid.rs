@@ -23,12 +23,18 @@ pub struct Segment {
 impl Segment {
     /// The segment from `(i, j)` to its east neighbour.
     pub fn east_of(i: usize, j: usize) -> Segment {
-        Segment { a: (i, j), b: (i + 1, j) }
+        Segment {
+            a: (i, j),
+            b: (i + 1, j),
+        }
     }
 
     /// The segment from `(i, j)` to its north neighbour.
     pub fn north_of(i: usize, j: usize) -> Segment {
-        Segment { a: (i, j), b: (i, j + 1) }
+        Segment {
+            a: (i, j),
+            b: (i, j + 1),
+        }
     }
 }
 
@@ -136,7 +142,10 @@ impl GridSpec {
 
     /// Number of segments meeting at a node.
     pub fn degree(&self, node: Node) -> usize {
-        self.segments().iter().filter(|s| s.a == node || s.b == node).count()
+        self.segments()
+            .iter()
+            .filter(|s| s.a == node || s.b == node)
+            .count()
     }
 
     /// The default control rule (see [`GridSpec::controls`]).
@@ -155,7 +164,10 @@ impl GridSpec {
     /// is short), else the default rule.
     pub fn control(&self, (i, j): Node) -> JunctionControl {
         match &self.controls {
-            Some(c) => c.get(j * self.columns + i).copied().unwrap_or(JunctionControl::Priority),
+            Some(c) => c
+                .get(j * self.columns + i)
+                .copied()
+                .unwrap_or(JunctionControl::Priority),
             None => self.default_control((i, j)),
         }
     }
@@ -190,17 +202,41 @@ impl GridSpec {
         let mut junctions = Vec::with_capacity(self.columns * self.rows);
         for j in 0..self.rows {
             for i in 0..self.columns {
-                let (id, center, control) = (Self::node_id((i, j)), self.node_center((i, j)), self.control((i, j)));
-                junctions.push(Junction { id, center, control });
+                let (id, center, control) = (
+                    Self::node_id((i, j)),
+                    self.node_center((i, j)),
+                    self.control((i, j)),
+                );
+                junctions.push(Junction {
+                    id,
+                    center,
+                    control,
+                });
             }
         }
         let segments = self.segments();
-        let lanes: Vec<Lane> = segments.iter().flat_map(|&s| self.segment_lanes(s)).collect();
+        let lanes: Vec<Lane> = segments
+            .iter()
+            .flat_map(|&s| self.segment_lanes(s))
+            .collect();
         let road_half = self.lane_width_m;
         let (max_x, max_y) = self.node_center((self.columns - 1, self.rows - 1));
-        let bounds = ((-road_half, -road_half), (max_x + road_half, max_y + road_half));
-        let obstacles = if self.with_obstacles { furniture::place(self, &segments) } else { Vec::new() };
-        Map { name: self.name.clone(), bounds, lanes, junctions, obstacles }
+        let bounds = (
+            (-road_half, -road_half),
+            (max_x + road_half, max_y + road_half),
+        );
+        let obstacles = if self.with_obstacles {
+            furniture::place(self, &segments)
+        } else {
+            Vec::new()
+        };
+        Map {
+            name: self.name.clone(),
+            bounds,
+            lanes,
+            junctions,
+            obstacles,
+        }
     }
 
     /// City blocks as rectangles between road centre lines, `((x0, y0), (x1, y1))`: grid cells,
@@ -246,7 +282,8 @@ impl GridSpec {
             let i1 = cells.iter().map(|c| c.0).max().unwrap_or(0);
             let j0 = cells.iter().map(|c| c.1).min().unwrap_or(0);
             let j1 = cells.iter().map(|c| c.1).max().unwrap_or(0);
-            let rect = |a: (usize, usize), b: (usize, usize)| (self.node_center(a), self.node_center(b));
+            let rect =
+                |a: (usize, usize), b: (usize, usize)| (self.node_center(a), self.node_center(b));
             if (i1 - i0 + 1) * (j1 - j0 + 1) == cells.len() {
                 blocks.push(rect((i0, j0), (i1 + 1, j1 + 1)));
             } else {

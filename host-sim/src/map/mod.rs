@@ -91,6 +91,8 @@ pub fn builtin(name: &str) -> Result<Map, MapError> {
     match name {
         "town01" => Ok(grid::GridSpec::town01().build()),
         "town02" => Ok(grid::GridSpec::town02().build()),
-        _ => Err(MapError::UnknownMap { name: name.to_string() }),
+        _ => Err(MapError::UnknownMap {
+            name: name.to_string(),
+        }),
     }
 }

@@ -31,6 +31,8 @@ pub struct Vehicle {
     pub length: f32,
     /// Outline width, metres.
     pub width: f32,
+    /// Size class in [`Junctions::classes`].
+    pub class: usize,
     /// Where its front is.
     pub segment: Segment,
     /// Arc length of its front along `segment`, metres.
@@ -55,12 +57,21 @@ pub struct Vehicle {
 
 impl Vehicle {
     /// A vehicle at rest with its front at `s` on `lane`, heading for movement `next`.
-    pub fn new(id: usize, kind: AgentKind, length: f32, width: f32, lane: usize, s: f32, next: usize) -> Vehicle {
+    pub fn new(
+        id: usize,
+        kind: AgentKind,
+        (length, width): (f32, f32),
+        class: usize,
+        lane: usize,
+        s: f32,
+        next: usize,
+    ) -> Vehicle {
         Vehicle {
             id: id as u32,
             kind,
             length,
             width,
+            class,
             segment: Segment::Lane(lane),
             s,
             v: 0.0,
@@ -89,6 +100,8 @@ pub struct Scratch {
     pub in_box: Vec<Vec<usize>>,
     /// Per lane, packed length of its vehicles and claims (length + s0 + slack each), metres.
     pub occupancy: Vec<f32>,
+    /// Per lane, the claims of vehicles holding a way into it that are not on it yet, metres.
+    pub pending: Vec<f32>,
     /// Per junction, vehicles holding a reservation.
     pub holders: Vec<Vec<usize>>,
     /// Per vehicle, its rank on its lane or in its box list.
@@ -102,6 +115,7 @@ impl Scratch {
             on_lane: vec![Vec::new(); lanes],
             in_box: vec![Vec::new(); lanes],
             occupancy: vec![0.0; lanes],
+            pending: vec![0.0; lanes],
             holders: vec![Vec::new(); junctions],
             rank: vec![0; vehicles],
         }
@@ -112,6 +126,11 @@ impl Scratch {
 /// queues settle a little above s0.
 pub const QUEUE_SLACK_M: f32 = 0.5;
 
+/// What `v` takes of `lane`'s queue ([`BuiltinTraffic::has_room`]).
+fn claim_of(v: &Vehicle, junctions: &Junctions, lane: usize, min_gap: f32) -> f32 {
+    v.length + min_gap + QUEUE_SLACK_M + junctions.extra_claim(lane, v.class)
+}
+
 /// Draw the movement a vehicle takes at the end of `lane`, uniformly among the ways on.
 pub fn draw_next(junctions: &Junctions, lane: usize, rng: &mut impl Rng) -> usize {
     let ways = &junctions.from_lane[lane];
@@ -119,16 +138,36 @@ pub fn draw_next(junctions: &Junctions, lane: usize, rng: &mut impl Rng) -> usiz
 }
 
 impl BuiltinTraffic {
-    /// A lane's packed length for one vehicle: length + s0 + slack.
-    pub(super) fn claim(&self, vehicle: usize) -> f32 {
-        self.vehicles[vehicle].length + self.cfg.idm.min_gap_m + QUEUE_SLACK_M
+    /// What one vehicle takes of a lane's queue: length + s0 + slack + its class's extra.
+    pub(super) fn claim(&self, vehicle: usize, lane: usize) -> f32 {
+        claim_of(
+            &self.vehicles[vehicle],
+            &self.junctions,
+            lane,
+            self.cfg.idm.min_gap_m,
+        )
     }
 
-    /// Whether `lane` has room for `vehicle` at the current occupancy.
+    /// Whether `lane` has room for `vehicle`, so that once it enters the junction it can always
+    /// get its rear past the release point: either the lane's vehicles and claims, packed at
+    /// standstill gaps from its stop line, leave its claim free (the queue can only pack
+    /// tighter), or the space behind the last vehicle on the lane, less the claims of those
+    /// still on their way into it, already holds it (vehicles only move forward).
     pub(super) fn has_room(&self, lane: usize, vehicle: usize) -> bool {
-        let j = &self.junctions;
-        let capacity = j.stop_line[lane] - STOP_BACKOFF_M - j.release_at[lane];
-        capacity - self.scratch.occupancy[lane] >= self.claim(vehicle)
+        let claim = self.claim(vehicle, lane);
+        if self.junctions.capacity(lane) - self.scratch.occupancy[lane] >= claim {
+            return true;
+        }
+        let v = &self.vehicles[vehicle];
+        let Some(&last) = self.scratch.on_lane[lane].last() else {
+            return false;
+        };
+        let rear = self.vehicles[last].s - self.vehicles[last].length;
+        let need = self.junctions.release_at[lane][v.class]
+            + v.length
+            + self.cfg.idm.min_gap_m
+            + QUEUE_SLACK_M;
+        rear - self.scratch.pending[lane] >= need
     }
 
     fn index(&mut self) {
@@ -149,15 +188,21 @@ impl BuiltinTraffic {
                 sc.rank[i] = k;
             }
         }
-        let slack = self.cfg.idm.min_gap_m + QUEUE_SLACK_M;
+        let (j, s0) = (&self.junctions, self.cfg.idm.min_gap_m);
         for (l, occ) in sc.occupancy.iter_mut().enumerate() {
-            *occ = sc.on_lane[l].iter().map(|&i| vehicles[i].length + slack).sum();
+            *occ = sc.on_lane[l]
+                .iter()
+                .map(|&i| claim_of(&vehicles[i], j, l, s0))
+                .sum();
         }
+        sc.pending.iter_mut().for_each(|p| *p = 0.0);
         for v in vehicles {
             if let Some(m) = v.holding {
-                let to = self.junctions.movements[m].to;
+                let to = j.movements[m].to;
                 if v.segment != Segment::Lane(to) {
-                    sc.occupancy[to] += v.length + slack;
+                    let c = claim_of(v, j, to, s0);
+                    sc.occupancy[to] += c;
+                    sc.pending[to] += c;
                 }
             }
         }
@@ -168,7 +213,10 @@ impl BuiltinTraffic {
     fn leader(&self, i: usize) -> (Option<Leader>, Option<f32>) {
         let me = &self.vehicles[i];
         let sc = &self.scratch;
-        let lead = |j: usize, gap: f32| Leader { gap_m: gap, speed_mps: self.vehicles[j].v };
+        let lead = |j: usize, gap: f32| Leader {
+            gap_m: gap,
+            speed_mps: self.vehicles[j].v,
+        };
         let nearest = |a: Option<Leader>, b: Option<Leader>| match (a, b) {
             (Some(x), Some(y)) => Some(if y.gap_m < x.gap_m { y } else { x }),
             (x, None) => x,
@@ -176,7 +224,8 @@ impl BuiltinTraffic {
         };
         let rear = |j: usize| self.vehicles[j].s - self.vehicles[j].length;
         // The last vehicle on a lane, as a leader `offset` metres ahead of the lane's start.
-        let last_on = |lane: usize, offset: f32| sc.on_lane[lane].last().map(|&j| lead(j, offset + rear(j)));
+        let last_on =
+            |lane: usize, offset: f32| sc.on_lane[lane].last().map(|&j| lead(j, offset + rear(j)));
         match me.segment {
             Segment::Lane(l) => {
                 let k = sc.rank[i];
@@ -189,7 +238,7 @@ impl BuiltinTraffic {
                 let in_box = sc.in_box[l].last().map(|&j| lead(j, to_end + rear(j)));
                 let beyond = last_on(mv.to, to_end + mv.path.length());
                 let leader = nearest(in_box, beyond);
-                let stop = (!me.granted()).then_some(self.junctions.stop_line[l] - me.s);
+                let stop = (!me.granted()).then_some(self.junctions.stop_line[l][me.class] - me.s);
                 (leader, stop)
             }
             Segment::Movement(m) => {
@@ -220,10 +269,15 @@ impl BuiltinTraffic {
                 Segment::Lane(l) => {
                     let lane_v0 = self.cfg.desired_speed(me.kind, self.lane_limits[l]);
                     let to_line = self.lanes[l].length() - me.s;
-                    let turn_v = self.cfg.desired_speed(me.kind, self.junctions.movements[me.next].max_speed);
+                    let turn_v = self
+                        .cfg
+                        .desired_speed(me.kind, self.junctions.movements[me.next].max_speed);
                     // Brake ahead of a turn to reach its speed at the line.
                     let v0 = if self.scratch.rank[i] == 0 && to_line <= approach {
-                        lane_v0.min((turn_v * turn_v + 2.0 * idm.comfortable_decel_mps2 * to_line.max(0.0)).sqrt())
+                        lane_v0.min(
+                            (turn_v * turn_v + 2.0 * idm.comfortable_decel_mps2 * to_line.max(0.0))
+                                .sqrt(),
+                        )
                     } else {
                         lane_v0
                     };
@@ -307,7 +361,9 @@ impl BuiltinTraffic {
         if let Some(m) = me.holding {
             let mv = &self.junctions.movements[m];
             let clear = match me.segment {
-                Segment::Lane(l) if l == mv.to => me.s - me.length >= self.junctions.release_at[l],
+                Segment::Lane(l) if l == mv.to => {
+                    me.s - me.length >= self.junctions.release_at[l][me.class]
+                }
                 Segment::Lane(l) => l != mv.from,
                 Segment::Movement(_) => false,
             };
@@ -332,7 +388,11 @@ impl BuiltinTraffic {
     fn vehicle_pose(&self, v: &Vehicle) -> Pose {
         let chain = |m: usize| {
             let mv = &self.junctions.movements[m];
-            Chain { entry: &self.lanes[mv.from], turn: &mv.path, exit: &self.lanes[mv.to] }
+            Chain {
+                entry: &self.lanes[mv.from],
+                turn: &mv.path,
+                exit: &self.lanes[mv.to],
+            }
         };
         let ((x, y), heading) = match v.segment {
             Segment::Lane(l) => match v.came_from {

@@ -34,8 +34,10 @@ impl Path {
                 points.push(p);
             }
         }
-        let mut headings: Vec<f32> =
-            points.windows(2).map(|w| crate::map::graph::heading(w[0], w[1])).collect();
+        let mut headings: Vec<f32> = points
+            .windows(2)
+            .map(|w| crate::map::graph::heading(w[0], w[1]))
+            .collect();
         if let Some(&last) = headings.last() {
             headings.push(last);
         }
@@ -77,11 +79,19 @@ impl Path {
         for k in 0..=CURVE_SAMPLES {
             let t = k as f32 / CURVE_SAMPLES as f32;
             let m = 1.0 - t;
-            let b = |a: f32, b: f32, c: f32, d: f32| m * m * m * a + 3.0 * m * m * t * b + 3.0 * m * t * t * c + t * t * t * d;
-            let db = |a: f32, b: f32, c: f32, d: f32| 3.0 * m * m * (b - a) + 6.0 * m * t * (c - b) + 3.0 * t * t * (d - c);
+            let b = |a: f32, b: f32, c: f32, d: f32| {
+                m * m * m * a + 3.0 * m * m * t * b + 3.0 * m * t * t * c + t * t * t * d
+            };
+            let db = |a: f32, b: f32, c: f32, d: f32| {
+                3.0 * m * m * (b - a) + 6.0 * m * t * (c - b) + 3.0 * t * t * (d - c)
+            };
             points.push((b(p0.0, p1.0, p2.0, p3.0), b(p0.1, p1.1, p2.1, p3.1)));
             let (dx, dy) = (db(p0.0, p1.0, p2.0, p3.0), db(p0.1, p1.1, p2.1, p3.1));
-            headings.push(if dx.abs() + dy.abs() < 1e-6 { h0 } else { dy.atan2(dx) });
+            headings.push(if dx.abs() + dy.abs() < 1e-6 {
+                h0
+            } else {
+                dy.atan2(dx)
+            });
         }
         Path::from_samples(points, headings, true)
     }
@@ -95,7 +105,12 @@ impl Path {
             }
             cumulative.push(total);
         }
-        Path { points, headings, cumulative, smooth }
+        Path {
+            points,
+            headings,
+            cumulative,
+            smooth,
+        }
     }
 
     /// Length, metres.
@@ -138,12 +153,24 @@ impl Path {
             return ((p.0 + h.cos() * e, p.1 + h.sin() * e), h);
         }
         // Index of the segment containing s: the last sample with cumulative <= s.
-        let k = self.cumulative.partition_point(|&c| c <= s).saturating_sub(1).min(n - 2);
+        let k = self
+            .cumulative
+            .partition_point(|&c| c <= s)
+            .saturating_sub(1)
+            .min(n - 2);
         let seg = self.cumulative[k + 1] - self.cumulative[k];
-        let t = if seg > 0.0 { (s - self.cumulative[k]) / seg } else { 0.0 };
+        let t = if seg > 0.0 {
+            (s - self.cumulative[k]) / seg
+        } else {
+            0.0
+        };
         let (a, b) = (self.points[k], self.points[k + 1]);
         let p = (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
-        let h = if self.smooth { lerp_angle(self.headings[k], self.headings[k + 1], t) } else { self.headings[k] };
+        let h = if self.smooth {
+            lerp_angle(self.headings[k], self.headings[k + 1], t)
+        } else {
+            self.headings[k]
+        };
         (p, h)
     }
 }
@@ -178,13 +205,19 @@ impl Obb {
             return false;
         }
         let (a, b) = (self.corners(), other.corners());
-        for h in [self.heading, self.heading + core::f32::consts::FRAC_PI_2, other.heading, other.heading + core::f32::consts::FRAC_PI_2] {
+        for h in [
+            self.heading,
+            self.heading + core::f32::consts::FRAC_PI_2,
+            other.heading,
+            other.heading + core::f32::consts::FRAC_PI_2,
+        ] {
             let axis = (h.cos(), h.sin());
             let project = |pts: &[Point; 4]| {
-                pts.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
-                    let d = p.0 * axis.0 + p.1 * axis.1;
-                    (lo.min(d), hi.max(d))
-                })
+                pts.iter()
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+                        let d = p.0 * axis.0 + p.1 * axis.1;
+                        (lo.min(d), hi.max(d))
+                    })
             };
             let (alo, ahi) = project(&a);
             let (blo, bhi) = project(&b);
@@ -197,12 +230,33 @@ impl Obb {
 }
 
 impl Path {
-    /// Centre and heading of a body of `length` whose front is at arc length `front`: the
-    /// outline is centred on the path, tangent to it (so long vehicles swing out over the
-    /// outside of a curve, which the junction analysis accounts for).
+    /// Centre and heading of a body of `length` whose front is at arc length `front`
+    /// ([`axle_body`]).
     pub fn body(&self, front: f32, length: f32) -> (Point, f32) {
-        self.pose_at(front - length * 0.5)
+        axle_body(|f| self.pose_at(f), front, length)
     }
+}
+
+/// Wheelbase as a share of the outline length (cars 2.7 m of 4.54 m, buses about 7 m of 12 m).
+pub const WHEELBASE_SHARE: f32 = 0.6;
+
+/// Centre and heading of a body of `length` whose front is at arc length `front` on a path
+/// given by `pose_at`: both axles on the path, equal overhangs, the body along the chord
+/// between the axles. On a curve the middle cuts a little inside and the ends swing a little
+/// out, as a real vehicle's do; on a straight it is centred on the path.
+pub fn axle_body(pose_at: impl Fn(f32) -> (Point, f32), front: f32, length: f32) -> (Point, f32) {
+    let wheelbase = length * WHEELBASE_SHARE;
+    let overhang = (length - wheelbase) * 0.5;
+    let (f, h) = pose_at(front - overhang);
+    let (r, _) = pose_at(front - overhang - wheelbase);
+    let center = ((f.0 + r.0) * 0.5, (f.1 + r.1) * 0.5);
+    let (dx, dy) = (f.0 - r.0, f.1 - r.1);
+    let heading = if dx.abs() + dy.abs() < 1e-5 {
+        h
+    } else {
+        dy.atan2(dx)
+    };
+    (center, heading)
 }
 
 /// An entry lane, a turn path and an exit lane driven as one: arc length 0 is the turn's start,
@@ -231,8 +285,8 @@ impl Chain<'_> {
     }
 
     /// Centre and heading of a body of `length` whose front is at chain arc length `front`
-    /// (centred on the chain and tangent to it, as [`Path::body`]).
+    /// ([`axle_body`]).
     pub fn body(&self, front: f32, length: f32) -> (Point, f32) {
-        self.pose_at(front - length * 0.5)
+        axle_body(|f| self.pose_at(f), front, length)
     }
 }

@@ -57,11 +57,15 @@ impl IdmParams {
             Some(l) => {
                 let dv = v - l.speed_mps;
                 let s_star = self.min_gap_m
-                    + (v * self.time_headway_s + v * dv / (2.0 * (self.max_accel_mps2 * self.comfortable_decel_mps2).sqrt())).max(0.0);
+                    + (v * self.time_headway_s
+                        + v * dv
+                            / (2.0 * (self.max_accel_mps2 * self.comfortable_decel_mps2).sqrt()))
+                    .max(0.0);
                 let s = l.gap_m.max(0.01);
                 (s_star / s).powi(2)
             }
         };
-        (self.max_accel_mps2 * (free - interaction)).clamp(-self.max_decel_mps2, self.max_accel_mps2)
+        (self.max_accel_mps2 * (free - interaction))
+            .clamp(-self.max_decel_mps2, self.max_accel_mps2)
     }
 }

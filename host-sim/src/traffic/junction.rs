@@ -24,7 +24,7 @@ use super::geometry::{Chain, Obb, Path};
 use super::BuiltinTrafficError;
 
 /// Inflation of swept outlines on every side, metres.
-pub const SWEEP_MARGIN_M: f32 = 0.3;
+pub const SWEEP_MARGIN_M: f32 = 0.1;
 /// A vehicle holds its junction reservation at least until its rear is this far into the exit
 /// lane, metres.
 pub const RELEASE_MARGIN_M: f32 = 1.0;
@@ -52,7 +52,12 @@ pub struct SignalTiming {
 
 impl Default for SignalTiming {
     fn default() -> Self {
-        SignalTiming { green_s: 12.0, amber_s: 3.0, all_red_s: 2.0, offset_step_s: 7.0 }
+        SignalTiming {
+            green_s: 12.0,
+            amber_s: 3.0,
+            all_red_s: 2.0,
+            offset_step_s: 7.0,
+        }
     }
 }
 
@@ -135,21 +140,32 @@ pub struct Junctions {
     pub from_lane: Vec<Vec<usize>>,
     /// Per junction.
     pub plans: Vec<JunctionPlan>,
-    /// Per lane, the arc length of its stop line (its end, or set back from it).
-    pub stop_line: Vec<f32>,
-    /// Per lane, how far into it a vehicle's rear must be to release the junction, metres.
-    pub release_at: Vec<f32>,
+    /// Vehicle size classes `(length, width)` the analysis was made for; class 0 is the car.
+    pub classes: Vec<(f32, f32)>,
+    /// Per lane and class, the arc length of its stop line (its end, or set back from it).
+    pub stop_line: Vec<Vec<f32>>,
+    /// Per lane and class, how far into it a vehicle's rear must be to release the junction, m.
+    pub release_at: Vec<Vec<f32>>,
     timing: SignalTiming,
 }
 
 fn sweep(m: &Movement, lanes: &[Path], length: f32, width: f32) -> Vec<Obb> {
-    let chain = Chain { entry: &lanes[m.from], turn: &m.path, exit: &lanes[m.to] };
+    let chain = Chain {
+        entry: &lanes[m.from],
+        turn: &m.path,
+        exit: &lanes[m.to],
+    };
     let path_len = m.path.length();
     let mut out = Vec::new();
     let mut front = 0.0;
     while front <= path_len + length + MAX_RELEASE_M {
         let (center, heading) = chain.body(front, length);
-        out.push(Obb { center, heading, half_length: length * 0.5 + SWEEP_MARGIN_M, half_width: width * 0.5 + SWEEP_MARGIN_M });
+        out.push(Obb {
+            center,
+            heading,
+            half_length: length * 0.5 + SWEEP_MARGIN_M,
+            half_width: width * 0.5 + SWEEP_MARGIN_M,
+        });
         front += 1.0;
     }
     out
@@ -160,23 +176,31 @@ fn any_overlap(a: &[Obb], b: &[Obb]) -> bool {
 }
 
 impl Junctions {
-    /// Build movements from the lane graph and analyse every junction for a largest vehicle of
-    /// `length` × `width` metres.
+    /// Build movements from the lane graph and analyse every junction for vehicles of the size
+    /// `classes` (`(length, width)`, class 0 the car): sweeps with the largest length and width,
+    /// stop lines and release points per class.
     pub fn build(
         map: &Map,
         graph: &LaneGraph,
         lanes: &[Path],
-        length: f32,
-        width: f32,
+        classes: &[(f32, f32)],
         timing: SignalTiming,
     ) -> Result<Junctions, BuiltinTrafficError> {
+        let (length, width) = classes
+            .iter()
+            .fold((0.0f32, 0.0f32), |(l, w), &(cl, cw)| (l.max(cl), w.max(cw)));
         let mut movements = Vec::new();
         let mut from_lane = vec![Vec::new(); map.lanes.len()];
         let mut per_junction: Vec<Vec<usize>> = vec![Vec::new(); map.junctions.len()];
         for (from, succ) in graph.successors.iter().enumerate() {
             for c in succ {
                 let (entry, exit) = (&lanes[from], &lanes[c.to]);
-                let path = Path::turn(entry.end(), entry.end_heading(), exit.start(), exit.start_heading());
+                let path = Path::turn(
+                    entry.end(),
+                    entry.end_heading(),
+                    exit.start(),
+                    exit.start_heading(),
+                );
                 let limit = map.lanes[from].speed_limit.min(map.lanes[c.to].speed_limit);
                 let max_speed = if c.angle.abs() < 0.3 {
                     limit
@@ -188,24 +212,47 @@ impl Junctions {
                 let local = per_junction[c.junction].len();
                 per_junction[c.junction].push(index);
                 from_lane[from].push(index);
-                movements.push(Movement { from, to: c.to, junction: c.junction, local, turn: c.turn, path, max_speed });
+                movements.push(Movement {
+                    from,
+                    to: c.to,
+                    junction: c.junction,
+                    local,
+                    turn: c.turn,
+                    path,
+                    max_speed,
+                });
             }
         }
         let mut plans = Vec::with_capacity(map.junctions.len());
-        let mut stop_line: Vec<f32> = lanes.iter().map(Path::length).collect();
-        let mut release_at = vec![RELEASE_MARGIN_M; lanes.len()];
+        let mut stop_line: Vec<Vec<f32>> = lanes
+            .iter()
+            .map(|p| vec![p.length(); classes.len()])
+            .collect();
+        let mut release_at = vec![vec![RELEASE_MARGIN_M; classes.len()]; lanes.len()];
         for (j, list) in per_junction.into_iter().enumerate() {
-            let sweeps: Vec<Vec<Obb>> = list.iter().map(|&m| sweep(&movements[m], lanes, length, width)).collect();
-            let entries: Vec<usize> = (0..lanes.len()).filter(|&l| graph.end_junction[l] == j).collect();
-            let exits: Vec<usize> = (0..lanes.len()).filter(|&l| graph.start_junction[l] == j).collect();
-            let vehicle_at = |lane: usize, front_s: f32| {
+            let sweeps: Vec<Vec<Obb>> = list
+                .iter()
+                .map(|&m| sweep(&movements[m], lanes, length, width))
+                .collect();
+            let entries: Vec<usize> = (0..lanes.len())
+                .filter(|&l| graph.end_junction[l] == j)
+                .collect();
+            let exits: Vec<usize> = (0..lanes.len())
+                .filter(|&l| graph.start_junction[l] == j)
+                .collect();
+            let vehicle_at = |lane: usize, front_s: f32, (length, width): (f32, f32)| {
                 let (center, heading) = lanes[lane].body(front_s, length);
-                Obb { center, heading, half_length: length * 0.5, half_width: width * 0.5 }
+                Obb {
+                    center,
+                    heading,
+                    half_length: length * 0.5,
+                    half_width: width * 0.5,
+                }
             };
             // Whether a vehicle on `lane` with its front at `front_s` is clear of every sweep
             // of this junction's movements that neither come from nor go to `lane`.
-            let clear = |lane: usize, front_s: f32| {
-                let obb = vehicle_at(lane, front_s);
+            let clear = |lane: usize, front_s: f32, class: (f32, f32)| {
+                let obb = vehicle_at(lane, front_s, class);
                 list.iter().zip(&sweeps).all(|(&m, sw)| {
                     let mv = &movements[m];
                     mv.from == lane || mv.to == lane || !sw.iter().any(|s| s.overlaps(&obb))
@@ -217,35 +264,66 @@ impl Junctions {
                 max_setback_m: MAX_SETBACK_M,
                 max_release_m: MAX_RELEASE_M,
             };
-            for &e in &entries {
-                let len = lanes[e].length();
-                let setback = (0..=(MAX_SETBACK_M * 2.0) as usize)
-                    .map(|k| k as f32 * 0.5)
-                    .find(|&b| clear(e, len - b))
-                    .ok_or_else(|| tight(e))?;
-                stop_line[e] = len - setback;
-            }
-            for &x in &exits {
-                let release = (0..=((MAX_RELEASE_M - RELEASE_MARGIN_M) * 2.0) as usize)
-                    .map(|k| RELEASE_MARGIN_M + k as f32 * 0.5)
-                    .find(|&r| clear(x, r + length))
-                    .ok_or_else(|| tight(x))?;
-                release_at[x] = release;
+            for (c, &class) in classes.iter().enumerate() {
+                for &e in &entries {
+                    let len = lanes[e].length();
+                    let setback = (0..=(MAX_SETBACK_M * 2.0) as usize)
+                        .map(|k| k as f32 * 0.5)
+                        .find(|&b| clear(e, len - b, class))
+                        .ok_or_else(|| tight(e))?;
+                    stop_line[e][c] = len - setback;
+                }
+                for &x in &exits {
+                    let release = (0..=((MAX_RELEASE_M - RELEASE_MARGIN_M) * 2.0) as usize)
+                        .map(|k| RELEASE_MARGIN_M + k as f32 * 0.5)
+                        .find(|&r| clear(x, r + class.0, class))
+                        .ok_or_else(|| tight(x))?;
+                    release_at[x][c] = release;
+                }
             }
             let n = list.len();
             let mut conflicts = vec![vec![false; n]; n];
             for a in 0..n {
                 for b in (a + 1)..n {
                     let (ma, mb) = (&movements[list[a]], &movements[list[b]]);
-                    let c = ma.from != mb.from && (ma.to == mb.to || any_overlap(&sweeps[a], &sweeps[b]));
+                    let c = ma.from != mb.from
+                        && (ma.to == mb.to || any_overlap(&sweeps[a], &sweeps[b]));
                     conflicts[a][b] = c;
                     conflicts[b][a] = c;
                 }
             }
-            let offset_s = (j as f32 * timing.offset_step_s) % timing.cycle_s().max(f32::MIN_POSITIVE);
-            plans.push(JunctionPlan { control: map.junctions[j].control, movements: list, conflicts, offset_s });
+            let offset_s =
+                (j as f32 * timing.offset_step_s) % timing.cycle_s().max(f32::MIN_POSITIVE);
+            plans.push(JunctionPlan {
+                control: map.junctions[j].control,
+                movements: list,
+                conflicts,
+                offset_s,
+            });
         }
-        Ok(Junctions { movements, from_lane, plans, stop_line, release_at, timing })
+        Ok(Junctions {
+            movements,
+            from_lane,
+            plans,
+            classes: classes.to_vec(),
+            stop_line,
+            release_at,
+            timing,
+        })
+    }
+
+    /// Length of `lane` a queue of cars can use: from its release point to its stop line less
+    /// the standing distance before the line, metres.
+    pub fn capacity(&self, lane: usize) -> f32 {
+        self.stop_line[lane][0] - super::placement::STOP_BACKOFF_M - self.release_at[lane][0]
+    }
+
+    /// What a vehicle of `class` costs a lane's queue beyond a car's accounting: its stop line
+    /// set back further (if it ends up first) and its release point further in (if last),
+    /// metres. Counting both for every such vehicle keeps the room check conservative.
+    pub fn extra_claim(&self, lane: usize, class: usize) -> f32 {
+        (self.stop_line[lane][0] - self.stop_line[lane][class]).max(0.0)
+            + (self.release_at[lane][class] - self.release_at[lane][0]).max(0.0)
     }
 
     /// Whether two movements (global indices) of the same junction conflict.

@@ -127,15 +127,51 @@ impl TrafficConfig {
             ("car_share", self.car_share, self.car_share >= 0.0),
             ("bus_share", self.bus_share, self.bus_share >= 0.0),
             ("truck_share", self.truck_share, self.truck_share >= 0.0),
-            ("bicycle_share", self.bicycle_share, self.bicycle_share >= 0.0),
-            ("pedestrian_share", self.pedestrian_share, self.pedestrian_share >= 0.0),
-            ("bicycle_speed_mps", self.bicycle_speed_mps, self.bicycle_speed_mps > 0.0),
-            ("pedestrian_speed_mps", self.pedestrian_speed_mps, self.pedestrian_speed_mps >= 0.0),
-            ("idm.time_headway_s", self.idm.time_headway_s, self.idm.time_headway_s >= 0.0),
-            ("idm.max_accel_mps2", self.idm.max_accel_mps2, self.idm.max_accel_mps2 > 0.0),
-            ("idm.comfortable_decel_mps2", self.idm.comfortable_decel_mps2, self.idm.comfortable_decel_mps2 > 0.0),
-            ("idm.min_gap_m", self.idm.min_gap_m, self.idm.min_gap_m > 0.0),
-            ("signal.green_s", self.signal.green_s, self.signal.green_s > 0.0),
+            (
+                "bicycle_share",
+                self.bicycle_share,
+                self.bicycle_share >= 0.0,
+            ),
+            (
+                "pedestrian_share",
+                self.pedestrian_share,
+                self.pedestrian_share >= 0.0,
+            ),
+            (
+                "bicycle_speed_mps",
+                self.bicycle_speed_mps,
+                self.bicycle_speed_mps > 0.0,
+            ),
+            (
+                "pedestrian_speed_mps",
+                self.pedestrian_speed_mps,
+                self.pedestrian_speed_mps >= 0.0,
+            ),
+            (
+                "idm.time_headway_s",
+                self.idm.time_headway_s,
+                self.idm.time_headway_s >= 0.0,
+            ),
+            (
+                "idm.max_accel_mps2",
+                self.idm.max_accel_mps2,
+                self.idm.max_accel_mps2 > 0.0,
+            ),
+            (
+                "idm.comfortable_decel_mps2",
+                self.idm.comfortable_decel_mps2,
+                self.idm.comfortable_decel_mps2 > 0.0,
+            ),
+            (
+                "idm.min_gap_m",
+                self.idm.min_gap_m,
+                self.idm.min_gap_m > 0.0,
+            ),
+            (
+                "signal.green_s",
+                self.signal.green_s,
+                self.signal.green_s > 0.0,
+            ),
         ];
         for (key, value, ok) in checks {
             if !ok || !value.is_finite() {
@@ -238,7 +274,11 @@ impl BuiltinTraffic {
     }
 
     /// As [`BuiltinTraffic::new`], with the precise error.
-    pub fn try_new(map: &Map, cfg: &TrafficConfig, seed: u64) -> Result<BuiltinTraffic, BuiltinTrafficError> {
+    pub fn try_new(
+        map: &Map,
+        cfg: &TrafficConfig,
+        seed: u64,
+    ) -> Result<BuiltinTraffic, BuiltinTrafficError> {
         cfg.validate()?;
         let graph = LaneGraph::build(map)?;
         let lanes: Vec<Path> = map.lanes.iter().map(|l| Path::polyline(&l.shape)).collect();
@@ -255,27 +295,41 @@ impl BuiltinTraffic {
             .filter(|(k, _)| *k != AgentKind::Pedestrian)
             .flat_map(|&(k, n)| std::iter::repeat_n(k, n))
             .collect();
-        let (max_len, max_width) = road_kinds
+        // Size classes present, the car first.
+        let mut classes = vec![CAR_SIZE_M];
+        for &k in &road_kinds {
+            if !classes.contains(&size(k)) {
+                classes.push(size(k));
+            }
+        }
+        let class_of: Vec<usize> = road_kinds
             .iter()
-            .map(|&k| size(k))
-            .fold(CAR_SIZE_M, |(l, w), (kl, kw)| (l.max(kl), w.max(kw)));
-        let junctions = Junctions::build(map, &graph, &lanes, max_len, max_width, cfg.signal)?;
+            .map(|&k| classes.iter().position(|&c| c == size(k)).unwrap_or(0))
+            .collect();
+        let junctions = Junctions::build(map, &graph, &lanes, &classes, cfg.signal)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let lengths: Vec<f32> = road_kinds.iter().map(|&k| size(k).0).collect();
-        let spots = placement::place(&lanes, &junctions, &lengths, &mut rng)?;
+        let spots = placement::place(&lanes, &junctions, &class_of, &mut rng)?;
         let mut vehicles = Vec::with_capacity(road_kinds.len());
-        for (k, (&kind, (lane, s))) in road_kinds.iter().zip(spots).enumerate() {
-            let (length, width) = size(kind);
+        for (k, ((&kind, &class), (lane, s))) in
+            road_kinds.iter().zip(&class_of).zip(spots).enumerate()
+        {
             let next = driving::draw_next(&junctions, lane, &mut rng);
-            vehicles.push(Vehicle::new(k, kind, length, width, lane, s, next));
+            vehicles.push(Vehicle::new(k, kind, size(kind), class, lane, s, next));
         }
         let tracks = pedestrians::tracks(map, &graph);
         let n_ped = counts[5].1;
         let phase = rand::Rng::gen::<f32>(&mut rng);
         let walkers = pedestrians::place(&tracks, n_ped, phase).map_err(|capacity| {
-            BuiltinTrafficError::TooManyPedestrians { requested: n_ped, capacity, spacing_m: pedestrians::MIN_SPACING_M }
+            BuiltinTrafficError::TooManyPedestrians {
+                requested: n_ped,
+                capacity,
+                spacing_m: pedestrians::MIN_SPACING_M,
+            }
         })?;
-        let lane_axis = lanes.iter().map(|p| Axis::of_heading(p.end_heading())).collect();
+        let lane_axis = lanes
+            .iter()
+            .map(|p| Axis::of_heading(p.end_heading()))
+            .collect();
         let lane_limits = map.lanes.iter().map(|l| l.speed_limit).collect();
         let mut traffic = BuiltinTraffic {
             cfg: cfg.clone(),
@@ -314,6 +368,11 @@ impl BuiltinTraffic {
         self.junctions.aspect(junction, axis, self.time_s)
     }
 
+    /// The road vehicles' internal state (segment, position, reservation), in id order.
+    pub fn vehicles(&self) -> &[Vehicle] {
+        &self.vehicles
+    }
+
     /// The lane graph the model drives on.
     pub fn lane_graph(&self) -> &LaneGraph {
         &self.graph
@@ -328,7 +387,9 @@ impl BuiltinTraffic {
 impl TrafficSource for BuiltinTraffic {
     fn step(&mut self, dt_s: f32) -> Result<&[Agent], TrafficError> {
         if !(dt_s > 0.0 && dt_s.is_finite()) {
-            return Err(TrafficError::Failed(format!("builtin traffic: tick length {dt_s} s must be positive")));
+            return Err(TrafficError::Failed(format!(
+                "builtin traffic: tick length {dt_s} s must be positive"
+            )));
         }
         self.advance(dt_s);
         self.agents = self.current_agents();

@@ -30,7 +30,9 @@ pub fn block_cycles(map: &Map, graph: &LaneGraph) -> Vec<Vec<usize>> {
         let mut cycle = vec![start];
         let mut at = start;
         let closed = loop {
-            let Some(next) = graph.successors[at].first().map(|c| c.to) else { break false };
+            let Some(next) = graph.successors[at].first().map(|c| c.to) else {
+                break false;
+            };
             if next == start {
                 break true;
             }
@@ -58,13 +60,18 @@ fn polygon(map: &Map, cycle: &[usize], kerb_offset: f32) -> Vec<Point> {
     let mut pts = Vec::new();
     for (k, &lane) in cycle.iter().enumerate() {
         let next = cycle[(k + 1) % cycle.len()];
-        let (a, b) = (Path::polyline(&map.lanes[lane].shape), Path::polyline(&map.lanes[next].shape));
+        let (a, b) = (
+            Path::polyline(&map.lanes[lane].shape),
+            Path::polyline(&map.lanes[next].shape),
+        );
         let off = map.lanes[lane].width * 0.5 + kerb_offset;
         let right = |(p, h): (Point, f32)| (p.0 + h.sin() * off, p.1 - h.cos() * off);
         pts.push(right((a.start(), a.start_heading())));
         let turn = Path::turn(a.end(), a.end_heading(), b.start(), b.start_heading());
         for q in 0..=CORNER_SAMPLES {
-            pts.push(right(turn.pose_at(turn.length() * q as f32 / CORNER_SAMPLES as f32)));
+            pts.push(right(
+                turn.pose_at(turn.length() * q as f32 / CORNER_SAMPLES as f32),
+            ));
         }
     }
     pts
@@ -75,7 +82,10 @@ const CORNER_SAMPLES: usize = 8;
 
 fn signed_area(pts: &[Point]) -> f32 {
     let n = pts.len();
-    (0..n).map(|k| pts[k].0 * pts[(k + 1) % n].1 - pts[(k + 1) % n].0 * pts[k].1).sum::<f32>() * 0.5
+    (0..n)
+        .map(|k| pts[k].0 * pts[(k + 1) % n].1 - pts[(k + 1) % n].0 * pts[k].1)
+        .sum::<f32>()
+        * 0.5
 }
 
 /// Both walking tracks of every block, as closed paths (first point repeated at the end).
@@ -106,7 +116,10 @@ pub struct Walker {
 /// it with a phase drawn from `phase` (in `[0, 1)`). If they do not fit at [`MIN_SPACING_M`],
 /// the error is how many would.
 pub fn place(tracks: &[Path], count: usize, phase: f32) -> Result<Vec<Walker>, usize> {
-    let capacity: Vec<usize> = tracks.iter().map(|t| (t.length() / MIN_SPACING_M).floor() as usize).collect();
+    let capacity: Vec<usize> = tracks
+        .iter()
+        .map(|t| (t.length() / MIN_SPACING_M).floor() as usize)
+        .collect();
     let total: usize = capacity.iter().sum();
     if count > total {
         return Err(total);

@@ -19,12 +19,16 @@ impl BuiltinTraffic {
         let now = self.time_s;
         let b = self.cfg.idm.comfortable_decel_mps2;
         // Candidates per junction: (arrival, id, vehicle).
-        let mut candidates: Vec<Vec<(f64, u32, usize)>> = vec![Vec::new(); self.junctions.plans.len()];
+        let mut candidates: Vec<Vec<(f64, u32, usize)>> =
+            vec![Vec::new(); self.junctions.plans.len()];
         for lane in 0..self.lanes.len() {
-            let Some(&i) = self.scratch.on_lane[lane].first() else { continue };
+            let Some(&i) = self.scratch.on_lane[lane].first() else {
+                continue;
+            };
             let j = self.graph.end_junction[lane];
             let control = self.junctions.plans[j].control;
-            let to_line = self.junctions.stop_line[lane] - self.vehicles[i].s;
+            let to_line =
+                self.junctions.stop_line[lane][self.vehicles[i].class] - self.vehicles[i].s;
             let v = &mut self.vehicles[i];
             if v.granted() || to_line > self.cfg.junction_approach_m {
                 continue;
@@ -39,14 +43,17 @@ impl BuiltinTraffic {
             let permitted = match control {
                 JunctionControl::Priority => true,
                 JunctionControl::StopSign => v.stopped_at_line,
-                JunctionControl::TrafficLight => match self.junctions.aspect(j, self.lane_axis[lane], now) {
-                    Aspect::Green => true,
-                    // Amber: go only if stopping comfortably before the line is impossible.
-                    Aspect::Amber => v.v * v.v / (2.0 * b) > to_line,
-                    Aspect::Red => false,
-                },
+                JunctionControl::TrafficLight => {
+                    match self.junctions.aspect(j, self.lane_axis[lane], now) {
+                        Aspect::Green => true,
+                        // Amber: go only if stopping comfortably before the line is impossible.
+                        Aspect::Amber => v.v * v.v / (2.0 * b) > to_line,
+                        Aspect::Red => false,
+                    }
+                }
             };
-            if v.arrival_s.is_none() && (control != JunctionControl::StopSign || v.stopped_at_line) {
+            if v.arrival_s.is_none() && (control != JunctionControl::StopSign || v.stopped_at_line)
+            {
                 v.arrival_s = Some(now);
             }
             if !permitted {
@@ -74,22 +81,40 @@ impl BuiltinTraffic {
                 continue;
             }
             list.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            // An exit lane a vehicle has waited long for (a bus needs much of it) is kept for
+            // that vehicle: no one else is let into it until it fits, so big vehicles are not
+            // starved by small ones filling every gap.
+            let mut kept_for: Vec<(usize, usize)> = Vec::new();
+            for &(_, _, i) in &list {
+                let exit = self.junctions.movements[self.vehicles[i].next].to;
+                let starved = self.vehicles[i].waiting_s >= self.cfg.reroute_after_s
+                    && !self.has_room(exit, i);
+                if starved && !kept_for.iter().any(|&(x, _)| x == exit) {
+                    kept_for.push((exit, i));
+                }
+            }
             let mut waiting: Vec<usize> = Vec::new();
             for (_, _, i) in list {
                 let m = self.vehicles[i].next;
                 let exit = self.junctions.movements[m].to;
-                if !self.has_room(exit, i) {
+                if !self.has_room(exit, i) || kept_for.iter().any(|&(x, k)| x == exit && k != i) {
                     continue;
                 }
-                let held = self.scratch.holders[j].iter().filter_map(|&h| self.vehicles[h].holding);
-                let blocked = held.chain(waiting.iter().copied()).any(|other| self.junctions.conflict(m, other));
+                let held = self.scratch.holders[j]
+                    .iter()
+                    .filter_map(|&h| self.vehicles[h].holding);
+                let blocked = held
+                    .chain(waiting.iter().copied())
+                    .any(|other| self.junctions.conflict(m, other));
                 if blocked {
                     waiting.push(m);
                     continue;
                 }
                 self.vehicles[i].holding = Some(m);
                 self.scratch.holders[j].push(i);
-                self.scratch.occupancy[exit] += self.claim(i);
+                let claim = self.claim(i, exit);
+                self.scratch.occupancy[exit] += claim;
+                self.scratch.pending[exit] += claim;
             }
         }
     }
