@@ -155,6 +155,41 @@ fn traci_and_fcd_give_the_same_road_users_tick_by_tick() {
     assert!(compared > 40 * 100, "compared only {compared} states");
     // The trace ends where SUMO stopped.
     assert!(replay.step(DT).is_err());
+
+    // Independent of both readers sharing one conversion: a vehicle driving straight moves
+    // along its converted heading (SUMO's angle is clockwise from north, ours counter-clockwise
+    // from east), by about speed × 0.1 s.
+    let mut straight = 0;
+    for (now, next) in live.iter().zip(live.iter().skip(1)) {
+        for a in now
+            .iter()
+            .filter(|a| a.kind != AgentKind::Pedestrian && a.speed > 3.0)
+        {
+            let Some(b) = next.iter().find(|b| b.id == a.id) else {
+                continue;
+            };
+            if angle_diff(a.pose.heading, b.pose.heading) > 1e-3 {
+                continue;
+            }
+            let (dx, dy) = (b.pose.x - a.pose.x, b.pose.y - a.pose.y);
+            assert!(
+                angle_diff(dy.atan2(dx), a.pose.heading) < 0.02,
+                "agent {} moves at {} but heads {}",
+                a.id,
+                dy.atan2(dx),
+                a.pose.heading
+            );
+            let step = (dx * dx + dy * dy).sqrt();
+            assert!(
+                (step - 0.05 * (a.speed + b.speed)).abs() < 0.05,
+                "agent {} moved {step} m at {} m/s",
+                a.id,
+                a.speed
+            );
+            straight += 1;
+        }
+    }
+    assert!(straight > 1000, "only {straight} straight moves checked");
 }
 
 fn kill_9(pid: u32) {
