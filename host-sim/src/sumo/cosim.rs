@@ -75,8 +75,9 @@ pub struct SumoOptions {
 }
 
 impl SumoOptions {
-    /// Defaults for `net`: generated trips ([`TripSpec::default`]), seed 1, 0.1 s steps, 10 s
-    /// reply and connect timeouts.
+    /// Defaults for `net`: generated trips ([`TripSpec::default`]), seed 1, 0.1 s steps, a 10 s
+    /// reply timeout, and 30 s to accept the connection (SUMO may load a large network first;
+    /// a SUMO that exits meanwhile is reported at once).
     pub fn new(net: impl Into<PathBuf>) -> Self {
         SumoOptions {
             net: net.into(),
@@ -85,7 +86,7 @@ impl SumoOptions {
             seed: 1,
             step_s: 0.1,
             reply_timeout: Duration::from_secs(10),
-            connect_timeout: Duration::from_secs(10),
+            connect_timeout: Duration::from_secs(30),
             extra_args: Vec::new(),
             install: None,
             work_dir: None,
