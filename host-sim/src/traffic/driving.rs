@@ -53,6 +53,8 @@ pub struct Vehicle {
     pub stopped_at_line: bool,
     /// How long it has been standing, seconds.
     pub waiting_s: f32,
+    /// Let through this tick but not yet committed (still able to stop before the line).
+    pub tentative: bool,
 }
 
 impl Vehicle {
@@ -82,12 +84,19 @@ impl Vehicle {
             arrival_s: None,
             stopped_at_line: false,
             waiting_s: 0.0,
+            tentative: false,
         }
     }
 
-    /// Whether it may enter the junction at the end of its lane.
-    pub fn granted(&self) -> bool {
+    /// Whether it holds the junction at the end of its lane for its next movement.
+    pub fn committed(&self) -> bool {
         self.holding == Some(self.next)
+    }
+
+    /// Whether it may drive on towards the junction at the end of its lane without braking
+    /// for the line (committed, or let through this tick).
+    pub fn granted(&self) -> bool {
+        self.committed() || self.tentative
     }
 }
 
@@ -337,7 +346,7 @@ impl BuiltinTraffic {
         match me.segment {
             Segment::Lane(l) => {
                 let len = self.lanes[l].length();
-                if me.s > len && me.granted() {
+                if me.s > len && me.committed() {
                     me.s -= len;
                     me.segment = Segment::Movement(me.next);
                 } else if me.s > len {

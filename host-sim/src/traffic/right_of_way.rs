@@ -15,9 +15,15 @@ pub const STOPPED_WITHIN_M: f32 = 2.0;
 
 impl BuiltinTraffic {
     /// Update stop-sign and arrival bookkeeping and grant junction entries for this tick.
-    pub(super) fn grant_right_of_way(&mut self, _dt: f32) {
+    pub(super) fn grant_right_of_way(&mut self, dt: f32) {
         let now = self.time_s;
         let b = self.cfg.idm.comfortable_decel_mps2;
+        for v in &mut self.vehicles {
+            v.tentative = false;
+        }
+        // Distance before the line within which a vehicle must know: it could no longer stop
+        // comfortably (v²/2b), plus one tick of travel and a metre.
+        let commit_distance = |v: f32| v * v / (2.0 * b) + v * dt + 1.0;
         // Candidates per junction: (arrival, id, vehicle).
         let mut candidates: Vec<Vec<(f64, u32, usize)>> =
             vec![Vec::new(); self.junctions.plans.len()];
@@ -30,7 +36,7 @@ impl BuiltinTraffic {
             let to_line =
                 self.junctions.stop_line[lane][self.vehicles[i].class] - self.vehicles[i].s;
             let v = &mut self.vehicles[i];
-            if v.granted() || to_line > self.cfg.junction_approach_m {
+            if v.committed() || to_line > self.cfg.junction_approach_m {
                 continue;
             }
             // A reservation still held from the last junction (very short lanes): wait.
@@ -93,7 +99,9 @@ impl BuiltinTraffic {
                     kept_for.push((exit, i));
                 }
             }
-            let mut waiting: Vec<usize> = Vec::new();
+            // Movements of candidates earlier in arrival order, let through or not: a later
+            // candidate conflicting with any of them waits (first come, first served).
+            let mut earlier: Vec<usize> = Vec::new();
             for (_, _, i) in list {
                 let m = self.vehicles[i].next;
                 let exit = self.junctions.movements[m].to;
@@ -104,10 +112,19 @@ impl BuiltinTraffic {
                     .iter()
                     .filter_map(|&h| self.vehicles[h].holding);
                 let blocked = held
-                    .chain(waiting.iter().copied())
+                    .chain(earlier.iter().copied())
                     .any(|other| self.junctions.conflict(m, other));
+                earlier.push(m);
                 if blocked {
-                    waiting.push(m);
+                    continue;
+                }
+                let lane = self.junctions.movements[m].from;
+                let to_line =
+                    self.junctions.stop_line[lane][self.vehicles[i].class] - self.vehicles[i].s;
+                if to_line > commit_distance(self.vehicles[i].v) {
+                    // Free to go but still far: drive on without braking for the line, and
+                    // decide again next tick; the junction is held only once committed.
+                    self.vehicles[i].tentative = true;
                     continue;
                 }
                 self.vehicles[i].holding = Some(m);
