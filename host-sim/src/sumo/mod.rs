@@ -10,7 +10,34 @@
 //!
 //! Both traffic sources hand SUMO's raw states to one [`agents::AgentTracker`], so ids, road-user
 //! classes, sizes and the coordinate conversion ([`coords::sumo_to_world`]) are identical for a
-//! live run and for its trace.
+//! live run and for its trace: step *k* of [`TraciTraffic`] and timestep *k* of the trace that
+//! SUMO writes with `--fcd-output` for the same scenario give the same agents (tested to FCD's
+//! 2 decimals in `tests/sumo_traci.rs`).
+//!
+//! ```no_run
+//! use std::path::Path;
+//! use civs_sim::sumo::{read_net, FcdOptions, FcdTraffic, SumoOptions, TraciTraffic};
+//! use civs_sim::world::TrafficSource;
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let net = Path::new("grid.net.xml");
+//! let map = read_net(net, None)?; // or Some(Path::new("buildings.poly.xml"))
+//!
+//! // Live: SUMO drives 50 random connected cars (or set `opts.routes`).
+//! let mut opts = SumoOptions::new(net);
+//! opts.trips.connected = 50;
+//! opts.seed = 7;
+//! let mut live = TraciTraffic::launch(&opts)?;
+//! let agents = live.step(0.1)?;
+//!
+//! // Replay: a trace of `sumo ... --step-length 0.1 --fcd-output trace.xml`.
+//! let types = FcdOptions::with_route_files(&["my.rou.xml"])?;
+//! let mut replay = FcdTraffic::open(Path::new("trace.xml"), &types)?;
+//! let agents = replay.step(0.1)?;
+//! # let _ = (map, agents);
+//! # Ok(())
+//! # }
+//! ```
 
 pub mod agents;
 pub mod coords;
