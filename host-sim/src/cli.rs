@@ -241,5 +241,14 @@ fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
         machine_description(),
         rayon::current_num_threads()
     );
+    let st = &result.stages;
+    println!(
+        "stages (wall s): traffic {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}",
+        st.traffic.as_secs_f64(),
+        st.sensing.as_secs_f64(),
+        st.protocols.as_secs_f64(),
+        st.channel.as_secs_f64(),
+        st.metrics.as_secs_f64()
+    );
     Ok(())
 }

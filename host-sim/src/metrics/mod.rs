@@ -30,14 +30,19 @@
 //!   ego knows from a CPM received within the window, the age (t − generation tick of the newest
 //!   CPM reporting it) × 100 ms; mean, median and 95th percentile over all such samples.
 
+mod history;
+pub mod ids;
 mod summary;
 
-use std::collections::{HashMap, HashSet};
+use std::collections::VecDeque;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 pub use summary::{AgeOfInformation, DistanceBin, MetricsSummary};
+
+use history::TickHistory;
+use ids::IdMap;
 
 use crate::world::Agent;
 
@@ -158,15 +163,6 @@ pub struct TickRow {
     pub mean_psi: Option<f64>,
 }
 
-/// What one vehicle knows through V2X: objects from CPMs and stations heard.
-#[derive(Clone, Debug, Default)]
-struct Knowledge {
-    /// Agent id → (tick received, generation tick of the newest CPM reporting it).
-    objects: HashMap<u32, (u32, u32)>,
-    /// Station id → tick a BSM or CPM from it was last received.
-    heard: HashMap<u32, u32>,
-}
-
 /// One vehicle's counts at one tick.
 #[derive(Clone, Debug, Default)]
 struct VehicleCounts {
@@ -182,7 +178,8 @@ struct VehicleCounts {
 #[derive(Clone, Debug)]
 pub struct Metrics {
     config: MetricsConfig,
-    knowledge: HashMap<u32, Knowledge>,
+    /// The receptions of the last `window_ticks` ticks, oldest first.
+    history: VecDeque<TickHistory>,
     ticks: u64,
     ticks_with_vehicles: u64,
     vehicle_ticks: u64,
@@ -210,7 +207,7 @@ impl Metrics {
         let window = config.window_ticks.max(1) as usize;
         Metrics {
             config,
-            knowledge: HashMap::new(),
+            history: VecDeque::new(),
             ticks: 0,
             ticks_with_vehicles: 0,
             vehicle_ticks: 0,
@@ -241,10 +238,17 @@ impl Metrics {
     /// connected vehicle is evaluated against the ground truth.
     pub fn record_tick(&mut self, input: &TickInput<'_>) -> TickRow {
         let t = input.tick;
-        let present: HashSet<u32> = input.vehicles.iter().map(|v| v.id).collect();
-        // A vehicle that left the traffic drops out with what it knew.
-        self.knowledge.retain(|id, _| present.contains(id));
-        self.learn(input, &present);
+        // Knowledge older than the window goes; a vehicle that left the traffic is simply no
+        // longer evaluated.
+        let w = self.config.window_ticks;
+        while self
+            .history
+            .front()
+            .is_some_and(|h| t.saturating_sub(h.tick) >= w)
+        {
+            self.history.pop_front();
+        }
+        self.history.push_back(TickHistory::new(input));
 
         let counts = self.evaluate(input);
         let mut row = TickRow {
@@ -328,52 +332,12 @@ impl Metrics {
         Some(((distance_m / self.config.prr_bin_m) as usize).min(last))
     }
 
-    /// Apply this tick's deliveries to the receivers' knowledge.
-    fn learn(&mut self, input: &TickInput<'_>, present: &HashSet<u32>) {
-        let t = input.tick;
-        let w = self.config.window_ticks;
-        for k in self.knowledge.values_mut() {
-            k.objects
-                .retain(|_, (received, _)| t.saturating_sub(*received) < w);
-            k.heard
-                .retain(|_, received| t.saturating_sub(*received) < w);
-        }
-        for r in input
-            .bsm_receptions
-            .iter()
-            .filter(|r| r.delivered && present.contains(&r.receiver))
-        {
-            self.knowledge
-                .entry(r.receiver)
-                .or_default()
-                .heard
-                .insert(r.sender, t);
-        }
-        for r in input
-            .cpm_receptions
-            .iter()
-            .filter(|r| r.delivered && present.contains(&r.receiver))
-        {
-            let Some(cpm) = input.cpms.get(r.index) else {
-                continue;
-            };
-            let k = self.knowledge.entry(r.receiver).or_default();
-            k.heard.insert(cpm.sender, t);
-            for &agent in &cpm.agents {
-                // CPMs sent this tick were generated this tick.
-                let entry = k.objects.entry(agent).or_insert((t, t));
-                *entry = (t, entry.1.max(t));
-            }
-        }
-    }
-
     /// Every connected vehicle against the ground truth within the evaluation radius.
     fn evaluate(&self, input: &TickInput<'_>) -> Vec<VehicleCounts> {
-        let by_id: HashMap<u32, &Agent> = input.agents.iter().map(|a| (a.id, a)).collect();
+        let by_id: IdMap<u32, &Agent> = input.agents.iter().map(|a| (a.id, a)).collect();
         let r2 = self.config.eval_radius_m * self.config.eval_radius_m;
         let t = input.tick;
         let window = self.aoi.len();
-        let empty = Knowledge::default();
         input
             .vehicles
             .par_iter()
@@ -385,7 +349,13 @@ impl Metrics {
                 let Some(ego) = by_id.get(&v.id) else {
                     return c;
                 };
-                let k = self.knowledge.get(&v.id).unwrap_or(&empty);
+                // The ego's index in each window tick, newest first.
+                let past: Vec<(u32, &TickHistory, usize)> = self
+                    .history
+                    .iter()
+                    .rev()
+                    .filter_map(|h| h.index_of(v.id).map(|i| (t.saturating_sub(h.tick), h, i)))
+                    .collect();
                 for a in input.agents {
                     let (dx, dy) = (a.pose.x - ego.pose.x, a.pose.y - ego.pose.y);
                     if a.id == v.id || dx * dx + dy * dy > r2 {
@@ -393,16 +363,17 @@ impl Metrics {
                     }
                     c.truth += 1;
                     let local = v.detected.contains(&a.id);
-                    let from_cpm = k.objects.get(&a.id);
-                    let heard = k.heard.contains_key(&a.id);
+                    // The newest CPM within the window reporting the agent.
+                    let cpm_age = past
+                        .iter()
+                        .find(|(_, h, i)| h.cpm_reported(*i, a.id))
+                        .map(|(age, _, _)| *age);
+                    let heard = past.iter().any(|(_, h, i)| h.heard_from(*i, a.id));
                     c.known_local += u64::from(local);
-                    c.known += u64::from(local || from_cpm.is_some());
-                    c.ear_known += u64::from(heard || from_cpm.is_some());
-                    if let Some(&(_, generated)) = from_cpm {
-                        let age = t.saturating_sub(generated) as usize;
-                        if let Some(slot) = c.aoi.get_mut(age) {
-                            *slot += 1;
-                        }
+                    c.known += u64::from(local || cpm_age.is_some());
+                    c.ear_known += u64::from(heard || cpm_age.is_some());
+                    if let Some(slot) = cpm_age.and_then(|age| c.aoi.get_mut(age as usize)) {
+                        *slot += 1;
                     }
                 }
                 c

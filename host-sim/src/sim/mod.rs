@@ -17,7 +17,7 @@ mod scenario;
 pub use output::{write_outputs, OutputError, RunReport};
 pub use scenario::{build_world, World};
 
-use std::collections::HashMap;
+use std::time::{Duration, Instant};
 
 use civs_firmware::config::{ObuConfig, MAX_OBJECTS};
 use civs_firmware::congestion;
@@ -26,6 +26,7 @@ use rayon::prelude::*;
 
 use crate::channel::{Channel, MessageKind, Station, Transmission};
 use crate::config::RunConfig;
+use crate::metrics::ids::IdMap;
 use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
 use crate::protocols::drl::{Drl, Model};
 use crate::protocols::etsi::Etsi;
@@ -134,6 +135,30 @@ pub struct Simulation<'a> {
     metrics: Metrics,
     seed: u64,
     tick: u32,
+    stages: StageTimes,
+}
+
+/// Wall time spent in each stage of the loop (for `civs bench sim`; never in `metrics.json`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Traffic source steps.
+    pub traffic: Duration,
+    /// Sensing-world updates and every vehicle's cameras.
+    pub sensing: Duration,
+    /// Protocol decisions.
+    pub protocols: Duration,
+    /// Message assembly and the channel.
+    pub channel: Duration,
+    /// Deliveries into inboxes and the metrics.
+    pub metrics: Duration,
+}
+
+/// The time since `clock`, restarting it.
+fn lap(clock: &mut Instant) -> Duration {
+    let now = Instant::now();
+    let elapsed = now - *clock;
+    *clock = now;
+    elapsed
 }
 
 /// What one vehicle did this tick.
@@ -165,6 +190,7 @@ impl<'a> Simulation<'a> {
             metrics: Metrics::new(config.metrics),
             seed: config.seed,
             tick: 0,
+            stages: StageTimes::default(),
         })
     }
 
@@ -178,6 +204,11 @@ impl<'a> Simulation<'a> {
         &self.metrics
     }
 
+    /// Wall time per stage so far.
+    pub fn stage_times(&self) -> StageTimes {
+        self.stages
+    }
+
     /// Ticks simulated so far.
     pub fn ticks_done(&self) -> u32 {
         self.tick
@@ -186,11 +217,13 @@ impl<'a> Simulation<'a> {
     /// Simulate one tick. `Ok(None)` when the traffic source ended (end of an FCD trace).
     pub fn step(&mut self) -> Result<Option<TickRow>, SimError> {
         let t = self.tick;
+        let mut clock = Instant::now();
         let agents: Vec<Agent> = match self.traffic.step(0.1) {
             Ok(agents) => agents.to_vec(),
             Err(TrafficError::Ended { .. }) => return Ok(None),
             Err(source) => return Err(SimError::Traffic { tick: t, source }),
         };
+        self.stages.traffic += lap(&mut clock);
         self.sensing.update(&agents);
         let connected: Vec<&Agent> = agents
             .iter()
@@ -199,16 +232,24 @@ impl<'a> Simulation<'a> {
         self.align_vehicles(&connected);
 
         let (sensing, cameras, obu, seed) = (&self.sensing, &self.cameras, &self.obu, self.seed);
-        let decided: Vec<Decided> = self
-            .vehicles
-            .par_iter_mut()
-            .zip(connected.par_iter())
-            .map(|(vehicle, ego)| {
+        let sensed: Vec<Vec<Detection>> = connected
+            .par_iter()
+            .map(|ego| {
                 let mut rng = sensing_rng(seed, t, ego.id);
                 let mut detections = sensing.sense(ego, cameras, &mut rng);
                 // Nearest first, at most what a CPM can carry (stable: equal distances keep order).
                 detections.sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m));
                 detections.truncate(MAX_OBJECTS);
+                detections
+            })
+            .collect();
+        self.stages.sensing += lap(&mut clock);
+        let decided: Vec<Decided> = self
+            .vehicles
+            .par_iter_mut()
+            .zip(connected.par_iter())
+            .zip(sensed)
+            .map(|((vehicle, ego), detections)| {
                 let objects: Vec<_> = detections.iter().map(|d| d.object).collect();
                 let view = ObuView {
                     tick: t,
@@ -226,6 +267,7 @@ impl<'a> Simulation<'a> {
                 }
             })
             .collect();
+        self.stages.protocols += lap(&mut clock);
 
         // Every connected vehicle's BSM, then the CPMs, in vehicle order.
         let mut tx: Vec<Transmission> = Vec::with_capacity(connected.len() * 2);
@@ -266,9 +308,10 @@ impl<'a> Simulation<'a> {
             })
             .collect();
         let outcome = self.channel.tick(t, &tx, &stations);
+        self.stages.channel += lap(&mut clock);
 
         // Deliveries: receptions for the metrics, inboxes for the next tick.
-        let index_of: HashMap<u32, usize> = connected
+        let index_of: IdMap<u32, usize> = connected
             .iter()
             .enumerate()
             .map(|(i, a)| (a.id, i))
@@ -347,6 +390,7 @@ impl<'a> Simulation<'a> {
             bsm_receptions: &bsm_receptions,
             channel_load: outcome.mean_load,
         });
+        self.stages.metrics += lap(&mut clock);
         self.tick += 1;
         Ok(Some(row))
     }
@@ -354,7 +398,7 @@ impl<'a> Simulation<'a> {
     /// Make `self.vehicles` line up with this tick's connected vehicles: keep the state of those
     /// still present, create it for newcomers, drop it for those that left.
     fn align_vehicles(&mut self, connected: &[&Agent]) {
-        let mut previous: HashMap<u32, Vehicle<'a>> =
+        let mut previous: IdMap<u32, Vehicle<'a>> =
             self.vehicles.drain(..).map(|v| (v.id, v)).collect();
         for a in connected {
             let vehicle = previous.remove(&a.id).unwrap_or_else(|| Vehicle {
@@ -422,6 +466,8 @@ pub struct RunResult {
     pub report: RunReport,
     /// `ticks.csv`'s rows.
     pub rows: Vec<TickRow>,
+    /// Wall time per stage.
+    pub stages: StageTimes,
 }
 
 /// Run `config` (validated here) on the world it names; `progress(done, total)` is called after
@@ -476,5 +522,9 @@ pub fn run_in_world(
         metrics: sim.metrics().summary(),
         wall_seconds: output::round6(started.elapsed().as_secs_f64()),
     };
-    Ok(RunResult { report, rows })
+    Ok(RunResult {
+        report,
+        rows,
+        stages: sim.stage_times(),
+    })
 }
