@@ -9,6 +9,8 @@
 //!   queueing lane length (cars 4.54 m + 2.5 m standstill gap), three quarters of jam density,
 //!   so the flow is slow; a gridlocked network's mean speed falls to 0 within a minute.
 
+use std::f32::consts::FRAC_PI_2;
+
 use civs_sim::map::builtin;
 use civs_sim::traffic::{BuiltinTraffic, TrafficConfig};
 use civs_sim::world::{Agent, AgentKind, TrafficSource};
@@ -30,9 +32,9 @@ fn overlap(a: &Agent, b: &Agent) -> bool {
     let (ca, cb) = (corners(a), corners(b));
     for h in [
         a.pose.heading,
-        a.pose.heading + 1.5708,
+        a.pose.heading + FRAC_PI_2,
         b.pose.heading,
-        b.pose.heading + 1.5708,
+        b.pose.heading + FRAC_PI_2,
     ] {
         let axis = (h.cos(), h.sin());
         let span = |pts: &[(f32, f32); 4]| {
@@ -65,7 +67,7 @@ fn overlap_test_itself_works() {
     assert!(overlap(&car(0.0, 0.0, 0.0), &car(3.9, 0.0, 0.0)));
     // Side by side 2.1 m apart: none; crossing at right angles at 2.5 m: overlap (2 + 1 > 2.5).
     assert!(!overlap(&car(0.0, 0.0, 0.0), &car(0.0, 2.1, 0.0)));
-    assert!(overlap(&car(0.0, 0.0, 0.0), &car(2.5, 0.0, 1.5708)));
+    assert!(overlap(&car(0.0, 0.0, 0.0), &car(2.5, 0.0, FRAC_PI_2)));
     // Rotated 45° at 3.2 m: its nearest corner is at 3.2 − (2 + 1)·0.707 = 1.08 m < 2: overlap;
     // at 4.3 m it is at 2.18 m > 2: none.
     assert!(overlap(&car(0.0, 0.0, 0.0), &car(3.2, 0.0, 0.785)));

@@ -123,10 +123,8 @@ fn entries(map: &Map, connected: usize, seconds: f32, seed: u64) -> Vec<Entry> {
                 (_, Segment::Lane(l)) => {
                     // Front within 2 m of this vehicle's stop line.
                     let line = t.junctions().stop_line[l][v.class];
-                    if line - v.s <= 2.0 {
-                        if !min_speed[i].is_nan() {
-                            min_speed[i] = min_speed[i].min(v.v);
-                        }
+                    if line - v.s <= 2.0 && !min_speed[i].is_nan() {
+                        min_speed[i] = min_speed[i].min(v.v);
                     }
                 }
                 _ => {}

@@ -43,7 +43,7 @@ pub const BUS_STOP_SIZE_M: (f32, f32) = (4.0, 1.0);
 /// Distance between furniture slots along a road side, metres.
 pub const FURNITURE_SPACING_M: f32 = 9.0;
 /// Target building length, metres.
-pub const BUILDING_TARGET_M: f32 = 35.0;
+pub const BUILDING_TARGET_M: f32 = 25.0;
 /// Alley between neighbouring buildings, metres.
 pub const BUILDING_GAP_M: f32 = 4.0;
 

@@ -56,8 +56,8 @@ pub struct GridSpec {
     /// Lane width, metres (one lane each way, so the road is twice this wide).
     pub lane_width_m: f32,
     /// Half the side of a junction box: lanes end this far from the junction centre, metres.
-    /// 10 m leaves room for a 12 m bus to turn without sweeping over the stop line of another
-    /// approach (the traffic model checks this when it builds the junctions).
+    /// With 10 m a right turn has an 8.25 m radius and a 12 m bus turns with only its own stop
+    /// line and release point moved (the traffic model works these out per junction).
     pub junction_half_size_m: f32,
     /// Speed limit on every lane, m/s.
     pub speed_limit_mps: f32,

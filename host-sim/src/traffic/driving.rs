@@ -282,15 +282,14 @@ impl BuiltinTraffic {
                         .cfg
                         .desired_speed(me.kind, self.junctions.movements[me.next].max_speed);
                     // Brake ahead of a turn to reach its speed at the line.
-                    let v0 = if self.scratch.rank[i] == 0 && to_line <= approach {
+                    if self.scratch.rank[i] == 0 && to_line <= approach {
                         lane_v0.min(
                             (turn_v * turn_v + 2.0 * idm.comfortable_decel_mps2 * to_line.max(0.0))
                                 .sqrt(),
                         )
                     } else {
                         lane_v0
-                    };
-                    v0
+                    }
                 }
                 Segment::Movement(m) => {
                     let mv = &self.junctions.movements[m];

@@ -4,20 +4,33 @@
 //! A run is a function of `(map, config, seed)`. Per tick ([`BuiltinTraffic::step`]):
 //! 1. **Right of way** ([`right_of_way`]): the first vehicle of each lane within
 //!    [`TrafficConfig::junction_approach_m`] of its stop line asks its junction for its next
-//!    movement. It may go when its control allows (green, or amber too close to stop comfortably;
-//!    a stop sign after stopping at the line; always at a priority bend), there is room for it on
-//!    the exit lane ("don't block the box": the exit lane's vehicles, packed at standstill gaps
-//!    from its end, leave room for this one), no vehicle holding the junction is on a conflicting
-//!    movement, and no conflicting vehicle that asked earlier is still waiting (arrival order).
-//!    A vehicle so granted holds the junction until its rear is clear of the box, so whatever
-//!    enters the box can always leave it, and the network cannot lock up inside junctions. A
-//!    vehicle that waits [`TrafficConfig::reroute_after_s`] for a full exit picks another way on.
+//!    movement. It may go when
+//!    - its control allows: green, or amber when it can no longer stop comfortably; at a stop
+//!      sign, once it has stood at the line; at a priority junction (the corner bends) always;
+//!    - there is room for it on the exit lane ("don't block the box", [`driving`]): room enough
+//!      that once in the box it can always get its rear past the exit's release point;
+//!    - no vehicle holding the junction is on a conflicting movement ([`junction`]), and no
+//!      conflicting vehicle that asked earlier is still waiting (first come, first served; at
+//!      stop signs "asked" is "stopped at the line", so this is arrival order);
+//!    - no one else has waited [`TrafficConfig::reroute_after_s`] for that exit lane (it is
+//!      kept for the long waiter, so buses are not starved by cars filling every gap).
+//!
+//!    A vehicle let through drives on without braking for its line; once it is within its
+//!    comfortable braking distance it commits and holds the junction until its rear is past the
+//!    release point. Whatever enters a box can therefore always leave it, so vehicles never lock
+//!    up inside junctions. A vehicle that stands [`TrafficConfig::reroute_after_s`] before a
+//!    full exit picks another way on, which dissolves most would-be gridlocks on the grid.
 //! 2. **Car following** ([`idm`]): every road vehicle accelerates by IDM behind its leader: the
 //!    vehicle ahead on its lane or, for the first one, across the junction on its next movement
-//!    and exit lane; one that may not enter also brakes for its stop line. Every position
-//!    update is capped at the leader's previous rear, so outlines on a path never overlap.
+//!    and exit lane; one that may not go also brakes for its stop line. Every position update is
+//!    capped at the leader's previous rear (leaders only move forward) and at a stop line it may
+//!    not cross, so outlines on a path never overlap.
 //! 3. **Routes**: on entering a lane a vehicle draws its next movement uniformly among the ways
 //!    on (U-turns only at dead ends, by the lane graph).
+//! 4. **Pedestrians** ([`pedestrians`]) walk round the blocks on the sidewalks.
+//!
+//! Poses: a vehicle's outline has both axles on its path ([`geometry::axle_body`]), so it
+//! turns smoothly along the junction's turn curve; pedestrians follow their track polylines.
 //!
 //! Agent ids: connected cars `0..connected` (their V2X station ids), then unconnected cars,
 //! buses, trucks, bicycles, pedestrians, stable for the whole run.
