@@ -22,13 +22,7 @@ pub fn build(root: &Path, tools: &CrossTools, assets: &Path, target_dir: &Path) 
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let status = Command::new(&cargo)
         .current_dir(root.join("hil/m4"))
-        .args([
-            "build",
-            "--release",
-            "--target",
-            TARGET,
-            "--manifest-path",
-        ])
+        .args(["build", "--release", "--target", TARGET, "--manifest-path"])
         .arg(&manifest)
         .arg("--target-dir")
         .arg(target_dir)
