@@ -136,6 +136,8 @@ pub struct Simulation<'a> {
     seed: u64,
     tick: u32,
     stages: StageTimes,
+    /// CPM and BSM receptions of the tick, kept to reuse their allocations.
+    reception_buffers: (Vec<Reception>, Vec<Reception>),
 }
 
 /// Wall time spent in each stage of the loop (for `civs bench sim`; never in `metrics.json`).
@@ -191,6 +193,7 @@ impl<'a> Simulation<'a> {
             seed: config.seed,
             tick: 0,
             stages: StageTimes::default(),
+            reception_buffers: (Vec::new(), Vec::new()),
         })
     }
 
@@ -321,7 +324,15 @@ impl<'a> Simulation<'a> {
             v.cpms.clear();
             v.received_bits = 0;
         }
-        let (mut cpm_receptions, mut bsm_receptions) = (Vec::new(), Vec::new());
+        // Reused across ticks: tens of thousands of receptions a tick in dense traffic.
+        let (mut cpm_receptions, mut bsm_receptions) = std::mem::take(&mut self.reception_buffers);
+        cpm_receptions.clear();
+        bsm_receptions.clear();
+        let reads: Vec<bool> = self
+            .vehicles
+            .iter()
+            .map(|v| v.protocol.reads_received_messages())
+            .collect();
         for delivery in &outcome.deliveries {
             let Some(message) = tx.get(delivery.tx_index) else {
                 continue;
@@ -353,7 +364,7 @@ impl<'a> Simulation<'a> {
             };
             let receiver = &mut self.vehicles[rx];
             receiver.received_bits += u64::from(message.bits);
-            if receiver.protocol.reads_received_messages() {
+            if reads[rx] {
                 match message.kind {
                     MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
                     MessageKind::Cpm => {
@@ -390,6 +401,7 @@ impl<'a> Simulation<'a> {
             bsm_receptions: &bsm_receptions,
             channel_load: outcome.mean_load,
         });
+        self.reception_buffers = (cpm_receptions, bsm_receptions);
         self.stages.metrics += lap(&mut clock);
         self.tick += 1;
         Ok(Some(row))
