@@ -4,8 +4,8 @@
 //! Thresholds, with what the model does (seed 1/2, 60 s) in brackets:
 //! - no road vehicle may stand still for 60 s or more [about 30 s]: a traffic-light cycle is
 //!   34 s, so a vehicle waiting that long is stuck, not queued; a gridlock stands for ever;
-//! - mean speed of the road vehicles over the last 10 s: town02 > 0.4 m/s [0.64], town01 >
-//!   0.8 m/s [1.3]. 200 connected cars + 20 others take about 1 600 m of town02's 2 090 m of
+//! - mean speed of the road vehicles over the last 10 s: town02 > 0.4 m/s [0.83], town01 >
+//!   0.8 m/s [1.6]. 200 connected cars + 20 others take about 1 600 m of town02's 2 090 m of
 //!   queueing lane length (cars 4.54 m + 2.5 m standstill gap), three quarters of jam density,
 //!   so the flow is slow; a gridlocked network's mean speed falls to 0 within a minute.
 

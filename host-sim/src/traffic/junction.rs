@@ -5,7 +5,8 @@
 //! vehicle of the run (inflated by [`SWEEP_MARGIN_M`]) sampled every metre from its front at the
 //! end of its entry lane until its rear is [`MAX_RELEASE_M`] into the exit lane. Two movements
 //! conflict when their sweeps overlap or they share the exit lane; movements from the same entry
-//! lane never conflict (their vehicles follow each other).
+//! lane never conflict (their vehicles follow each other). A second table does the same with
+//! car-sized sweeps, for when both vehicles are no bigger than a car ([`Junctions::conflict`]).
 //!
 //! Long vehicles cut inside curves, so a bus turning at a small junction can reach over a
 //! vehicle waiting at another approach. Each entry lane therefore gets a stop line set back from
@@ -125,8 +126,10 @@ pub struct JunctionPlan {
     pub control: JunctionControl,
     /// Global movement indices.
     pub movements: Vec<usize>,
-    /// `conflicts[a][b]` over local indices.
+    /// `conflicts[a][b]` over local indices, for the largest vehicles.
     pub conflicts: Vec<Vec<bool>>,
+    /// The same for two vehicles no bigger than a car.
+    pub car_conflicts: Vec<Vec<bool>>,
     /// Signal offset, seconds.
     pub offset_s: f32,
 }
@@ -281,15 +284,24 @@ impl Junctions {
                     release_at[x][c] = release;
                 }
             }
+            let car_sweeps: Vec<Vec<Obb>> = list
+                .iter()
+                .map(|&m| sweep(&movements[m], lanes, classes[0].0, classes[0].1))
+                .collect();
             let n = list.len();
             let mut conflicts = vec![vec![false; n]; n];
+            let mut car_conflicts = vec![vec![false; n]; n];
             for a in 0..n {
                 for b in (a + 1)..n {
                     let (ma, mb) = (&movements[list[a]], &movements[list[b]]);
-                    let c = ma.from != mb.from
-                        && (ma.to == mb.to || any_overlap(&sweeps[a], &sweeps[b]));
+                    let apart = ma.from == mb.from;
+                    let merge = ma.to == mb.to;
+                    let c = !apart && (merge || any_overlap(&sweeps[a], &sweeps[b]));
                     conflicts[a][b] = c;
                     conflicts[b][a] = c;
+                    let c = !apart && (merge || any_overlap(&car_sweeps[a], &car_sweeps[b]));
+                    car_conflicts[a][b] = c;
+                    car_conflicts[b][a] = c;
                 }
             }
             let offset_s =
@@ -298,6 +310,7 @@ impl Junctions {
                 control: map.junctions[j].control,
                 movements: list,
                 conflicts,
+                car_conflicts,
                 offset_s,
             });
         }
@@ -326,10 +339,27 @@ impl Junctions {
             + (self.release_at[lane][class] - self.release_at[lane][0]).max(0.0)
     }
 
-    /// Whether two movements (global indices) of the same junction conflict.
-    pub fn conflict(&self, a: usize, b: usize) -> bool {
+    /// Whether a class is no bigger than a car (class 0) in both length and width.
+    pub fn car_sized(&self, class: usize) -> bool {
+        let (car, c) = (self.classes[0], self.classes[class]);
+        c.0 <= car.0 && c.1 <= car.1
+    }
+
+    /// Whether movement `a` taken by a vehicle of class `class_a` conflicts with movement `b`
+    /// taken by one of class `class_b` (global movement indices; movements of different
+    /// junctions never conflict).
+    pub fn conflict(&self, (a, class_a): (usize, usize), (b, class_b): (usize, usize)) -> bool {
         let (ma, mb) = (&self.movements[a], &self.movements[b]);
-        ma.junction == mb.junction && self.plans[ma.junction].conflicts[ma.local][mb.local]
+        if ma.junction != mb.junction {
+            return false;
+        }
+        let plan = &self.plans[ma.junction];
+        let table = if self.car_sized(class_a) && self.car_sized(class_b) {
+            &plan.car_conflicts
+        } else {
+            &plan.conflicts
+        };
+        table[ma.local][mb.local]
     }
 
     /// What junction `junction`'s light shows the approach on `axis` at time `t_s`

@@ -101,20 +101,23 @@ impl BuiltinTraffic {
             }
             // Movements of candidates earlier in arrival order, let through or not: a later
             // candidate conflicting with any of them waits (first come, first served).
-            let mut earlier: Vec<usize> = Vec::new();
+            let mut earlier: Vec<(usize, usize)> = Vec::new();
             for (_, _, i) in list {
                 let m = self.vehicles[i].next;
+                let me = (m, self.vehicles[i].class);
                 let exit = self.junctions.movements[m].to;
                 if !self.has_room(exit, i) || kept_for.iter().any(|&(x, k)| x == exit && k != i) {
                     continue;
                 }
-                let held = self.scratch.holders[j]
-                    .iter()
-                    .filter_map(|&h| self.vehicles[h].holding);
+                let held = self.scratch.holders[j].iter().filter_map(|&h| {
+                    self.vehicles[h]
+                        .holding
+                        .map(|hm| (hm, self.vehicles[h].class))
+                });
                 let blocked = held
                     .chain(earlier.iter().copied())
-                    .any(|other| self.junctions.conflict(m, other));
-                earlier.push(m);
+                    .any(|other| self.junctions.conflict(me, other));
+                earlier.push(me);
                 if blocked {
                     continue;
                 }
