@@ -38,7 +38,10 @@ fn empirical_reception_matches_p_within_binomial_tolerance() {
     for tick in 0..2000 {
         let out = channel.tick(tick, &txs, &stations);
         let at_receiver = out.loads.iter().find(|l| l.receiver == 0).unwrap();
-        assert!((at_receiver.reception_probability - 0.500_007).abs() < 1e-6, "{at_receiver:?}");
+        assert!(
+            (at_receiver.reception_probability - 0.500_007).abs() < 1e-6,
+            "{at_receiver:?}"
+        );
         for d in out.deliveries.iter().filter(|d| d.receiver == 0) {
             trials += 1;
             received += d.delivered as u32;

@@ -23,13 +23,18 @@ fn random_scene(rng: &mut ChaCha8Rng) -> (Map, Vec<Agent>) {
         let (hl, hw, a) = (
             rng.gen_range(2.5..20.0),
             rng.gen_range(2.5..20.0),
-            rng.gen_range(0.0..3.14f32),
+            rng.gen_range(0.0..std::f32::consts::PI),
         );
         let (s, c) = a.sin_cos();
         let outline = [(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)]
             .iter()
             .map(|&(u, v)| (cx + c * u - s * v, cy + s * u + c * v))
-            .collect();
+            .collect::<Vec<_>>();
+        // Every other building clockwise: the orientation must not matter.
+        let mut outline = outline;
+        if obstacles.len() % 2 == 1 {
+            outline.reverse();
+        }
         obstacles.push(Obstacle {
             outline,
             class: None,

@@ -14,28 +14,32 @@
 //! receiver in the same tick see the same `p` but are drawn independently. Draws are counter-based
 //! ([`draw::reception_uniform`]): a hash of (run seed, tick, sender, receiver, message kind), so
 //! outcomes do not depend on the order of transmissions or receivers, nor on threads. Range queries
-//! use a uniform grid; deliveries are computed in parallel and returned in a fixed order.
+//! use a uniform grid (or a scan when the range covers the whole map); neighbourhoods are found in
+//! parallel, and deliveries returned in a fixed order.
 
 pub mod draw;
+mod neighbours;
+
+use std::collections::HashMap;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::sensors::grid::UniformGrid;
 use crate::world::Point;
+use neighbours::Neighbourhood;
 
 /// Parameters of the channel, with the paper's values as defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ChannelConfig {
     /// Communication range: receivers within this distance of the sender (inclusive), metres.
-    pub range_m: f32,
+    pub range_m: f64,
     /// Interference distance: transmitters within this distance of a receiver count in λ, metres.
-    pub interference_m: f32,
+    pub interference_m: f64,
     /// Channel capacity γ, bits per second (paper: 6 Mbit/s).
-    pub gamma_bps: f32,
+    pub gamma_bps: f64,
     /// Tick τ, seconds (paper: 100 ms).
-    pub tau_s: f32,
+    pub tau_s: f64,
 }
 
 impl Default for ChannelConfig {
@@ -58,7 +62,7 @@ pub enum ChannelConfigError {
         /// The key (`range_m`, `interference_m`, `gamma_bps`, `tau_s`).
         key: &'static str,
         /// The value given.
-        value: f32,
+        value: f64,
         /// The allowed values.
         allowed: &'static str,
     },
@@ -158,9 +162,6 @@ pub struct TickOutcome {
     pub mean_load: f64,
 }
 
-/// Grid cell side for station queries, metres.
-const GRID_CELL_M: f32 = 100.0;
-
 /// Eq. 1: the reception probability with `transmitters` (λ) within the interference distance and a
 /// mean message size of `mean_bits` (s).
 pub fn reception_probability(transmitters: u32, mean_bits: f64, cfg: &ChannelConfig) -> f64 {
@@ -169,7 +170,7 @@ pub fn reception_probability(transmitters: u32, mean_bits: f64, cfg: &ChannelCon
 
 /// The channel load `λ·s/(γ·τ)`.
 pub fn load_term(transmitters: u32, mean_bits: f64, cfg: &ChannelConfig) -> f64 {
-    transmitters as f64 * mean_bits / (cfg.gamma_bps as f64 * cfg.tau_s as f64)
+    transmitters as f64 * mean_bits / (cfg.gamma_bps * cfg.tau_s)
 }
 
 /// `s` of Eq. 1 for this tick's transmissions, bits.
@@ -184,11 +185,6 @@ pub fn mean_message_bits(transmissions: &[Transmission]) -> f64 {
     mean(Some(MessageKind::Cpm))
         .or_else(|| mean(None))
         .unwrap_or(0.0)
-}
-
-fn distance(a: Point, b: Point) -> f64 {
-    let (dx, dy) = (a.0 as f64 - b.0 as f64, a.1 as f64 - b.1 as f64);
-    (dx * dx + dy * dy).sqrt()
 }
 
 /// The channel of one run: its parameters and seed.
@@ -218,29 +214,49 @@ impl Channel {
         transmissions: &[Transmission],
         stations: &[Station],
     ) -> TickOutcome {
+        let mut out = TickOutcome::default();
+        self.tick_into(tick, transmissions, stations, &mut out);
+        out
+    }
+
+    /// [`tick`](Self::tick) into a reused outcome (its buffers keep their capacity, so a run
+    /// does not allocate per tick).
+    pub fn tick_into(
+        &self,
+        tick: u32,
+        transmissions: &[Transmission],
+        stations: &[Station],
+        out: &mut TickOutcome,
+    ) {
         let cfg = &self.cfg;
         let s = mean_message_bits(transmissions);
 
-        // λ per station: distinct senders within the interference distance.
-        let mut senders: Vec<(u32, Point)> = Vec::new();
-        let mut seen = std::collections::HashSet::new();
-        for t in transmissions {
-            if seen.insert(t.sender) {
-                senders.push((t.sender, t.position));
-            }
-        }
-        let sender_points: Vec<Point> = senders.iter().map(|s| s.1).collect();
-        let sender_grid = UniformGrid::from_points(GRID_CELL_M, &sender_points);
-        let interference = cfg.interference_m as f64;
-        let loads: Vec<ReceiverLoad> = stations
-            .par_iter()
-            .map(|st| {
-                let mut near = Vec::new();
-                sender_grid.query_radius(st.position, cfg.interference_m, &mut near);
+        // Distinct senders, in order of first transmission, and each transmission's sender slot.
+        let mut slot_of: HashMap<u32, u32> = HashMap::with_capacity(transmissions.len());
+        let mut sender_points: Vec<Point> = Vec::with_capacity(transmissions.len());
+        let mut sender_ids: Vec<u32> = Vec::with_capacity(transmissions.len());
+        let tx_slot: Vec<u32> = transmissions
+            .iter()
+            .map(|t| {
+                *slot_of.entry(t.sender).or_insert_with(|| {
+                    sender_points.push(t.position);
+                    sender_ids.push(t.sender);
+                    sender_ids.len() as u32 - 1
+                })
+            })
+            .collect();
+
+        // λ per station: distinct senders within the interference distance, itself excluded.
+        let senders = Neighbourhood::new(&sender_points);
+        out.loads.clear();
+        out.loads.par_extend(stations.par_iter().map_init(
+            || (Vec::new(), Vec::new()),
+            |(near, scratch), st| {
+                near.clear();
+                senders.within(st.position, cfg.interference_m, near, scratch);
                 let transmitters = near
                     .iter()
-                    .map(|&i| senders[i as usize])
-                    .filter(|&(id, p)| id != st.id && distance(p, st.position) <= interference)
+                    .filter(|&&(i, _)| sender_ids[i as usize] != st.id)
                     .count() as u32;
                 let load = load_term(transmitters, s, cfg);
                 ReceiverLoad {
@@ -249,51 +265,66 @@ impl Channel {
                     load,
                     reception_probability: (-load).exp(),
                 }
+            },
+        ));
+
+        // Receivers per sender (shared by its BSM and CPM), in stations-slice order, the sender
+        // itself left out.
+        let station_points: Vec<Point> = stations.iter().map(|s| s.position).collect();
+        let receivers = Neighbourhood::new(&station_points);
+        let in_range: Vec<Vec<(u32, f32)>> = sender_points
+            .par_iter()
+            .zip(sender_ids.par_iter())
+            .map_init(Vec::new, |scratch, (&p, &id)| {
+                let mut near = Vec::new();
+                receivers.within(p, cfg.range_m, &mut near, scratch);
+                near.retain(|&(i, _)| stations[i as usize].id != id);
+                near
             })
             .collect();
 
-        // Deliveries: every station within range of every transmission.
-        let station_points: Vec<Point> = stations.iter().map(|s| s.position).collect();
-        let station_grid = UniformGrid::from_points(GRID_CELL_M, &station_points);
-        let range = cfg.range_m as f64;
-        let deliveries: Vec<Delivery> = transmissions
-            .par_iter()
+        // One Bernoulli draw per (transmission, receiver in range), counter-based; each
+        // transmission fills its own slice of the output, in parallel.
+        let blank = Delivery {
+            tx_index: 0,
+            receiver: 0,
+            distance_m: 0.0,
+            delivered: false,
+        };
+        let total: usize = tx_slot.iter().map(|&k| in_range[k as usize].len()).sum();
+        out.deliveries.clear();
+        out.deliveries.resize(total, blank);
+        let mut slices: Vec<&mut [Delivery]> = Vec::with_capacity(transmissions.len());
+        let mut rest = out.deliveries.as_mut_slice();
+        for &k in &tx_slot {
+            let (head, tail) = rest.split_at_mut(in_range[k as usize].len());
+            slices.push(head);
+            rest = tail;
+        }
+        let loads = &out.loads;
+        slices
+            .into_par_iter()
             .enumerate()
-            .fold(Vec::new, |mut out, (tx_index, t)| {
-                let mut near = Vec::new();
-                station_grid.query_radius(t.position, cfg.range_m, &mut near);
-                near.sort_unstable();
-                for i in near {
-                    let st = stations[i as usize];
-                    let d = distance(t.position, st.position);
-                    if st.id == t.sender || d > range {
-                        continue;
-                    }
-                    let p = loads[i as usize].reception_probability;
-                    let u = draw::reception_uniform(self.seed, tick, t.sender, st.id, t.kind);
-                    out.push(Delivery {
+            .for_each(|(tx_index, slice)| {
+                let t = &transmissions[tx_index];
+                let near = &in_range[tx_slot[tx_index] as usize];
+                for (d, &(i, distance_m)) in slice.iter_mut().zip(near) {
+                    let receiver = stations[i as usize].id;
+                    let u = draw::reception_uniform(self.seed, tick, t.sender, receiver, t.kind);
+                    let delivered = u < loads[i as usize].reception_probability;
+                    *d = Delivery {
                         tx_index,
-                        receiver: st.id,
-                        distance_m: d as f32,
-                        delivered: u < p,
-                    });
+                        receiver,
+                        distance_m,
+                        delivered,
+                    };
                 }
-                out
-            })
-            .reduce(Vec::new, |mut a, mut b| {
-                a.append(&mut b);
-                a
             });
-        let mean_load = if loads.is_empty() {
+        out.mean_message_bits = s;
+        out.mean_load = if loads.is_empty() {
             0.0
         } else {
             loads.iter().map(|l| l.load).sum::<f64>() / loads.len() as f64
         };
-        TickOutcome {
-            deliveries,
-            loads,
-            mean_message_bits: s,
-            mean_load,
-        }
     }
 }

@@ -74,8 +74,8 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     let t2 = t * t;
     // atan(t) on [0, 1], error below 1.1e-5 rad (Abramowitz & Stegun 4.4.49-style fit).
     let mut a = t
-        * (0.999_866_0
-            + t2 * (-0.330_299_5 + t2 * (0.180_141_0 + t2 * (-0.085_133 + t2 * 0.020_835_1))));
+        * (0.999_866
+            + t2 * (-0.330_299_5 + t2 * (0.180_141 + t2 * (-0.085_133 + t2 * 0.020_835_1))));
     if ay > ax {
         a = FRAC_PI_2 - a;
     }
@@ -93,7 +93,15 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
 #[inline]
 pub fn wrap_angle(angle: f32) -> f32 {
     use core::f32::consts::{PI, TAU};
-    let mut a = angle % TAU;
+    if angle > -PI && angle <= PI {
+        return angle;
+    }
+    // One turn covers the differences of two wrapped angles; the remainder handles the rest.
+    let mut a = if angle.abs() <= 3.0 * PI {
+        angle
+    } else {
+        angle % TAU
+    };
     if a > PI {
         a -= TAU;
     } else if a <= -PI {
@@ -177,5 +185,7 @@ mod tests {
         assert!((wrap_angle(1.5 * PI) + 0.5 * PI).abs() < 1e-6);
         assert!((wrap_angle(-1.5 * PI) - 0.5 * PI).abs() < 1e-6);
         assert!((wrap_angle(-PI) - PI).abs() < 1e-6);
+        assert!((wrap_angle(7.0 * PI + 0.5) - (-PI + 0.5)).abs() < 1e-5);
+        assert!((wrap_angle(-2.5 * PI) - (-0.5 * PI)).abs() < 1e-6);
     }
 }

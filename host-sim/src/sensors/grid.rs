@@ -120,6 +120,38 @@ impl UniformGrid {
         }
     }
 
+    /// Calls `f(cell_min, cell_max, items)` for every cell the box `(min, max)` overlaps, with the
+    /// cell's bounds and its items, so a caller can skip whole cells.
+    pub fn for_each_cell(&self, min: Point, max: Point, mut f: impl FnMut(Point, Point, &[u32])) {
+        if !(min.0 <= max.0 && min.1 <= max.1) {
+            return;
+        }
+        let far_x = self.origin.0 + self.cell_m * self.nx as f32;
+        let far_y = self.origin.1 + self.cell_m * self.ny as f32;
+        if max.0 < self.origin.0 || max.1 < self.origin.1 || min.0 > far_x || min.1 > far_y {
+            return;
+        }
+        let (x0, y0, x1, y1) = self.cell_range(min, max);
+        for iy in y0..=y1 {
+            for ix in x0..=x1 {
+                let c = iy * self.nx + ix;
+                let (a, b) = (self.starts[c] as usize, self.starts[c + 1] as usize);
+                if a == b {
+                    continue;
+                }
+                let lo = (
+                    self.origin.0 + ix as f32 * self.cell_m,
+                    self.origin.1 + iy as f32 * self.cell_m,
+                );
+                f(
+                    lo,
+                    (lo.0 + self.cell_m, lo.1 + self.cell_m),
+                    &self.items[a..b],
+                );
+            }
+        }
+    }
+
     /// Appends every item whose box may overlap the disc of `radius` around `center`.
     pub fn query_radius(&self, center: Point, radius: f32, out: &mut Vec<u32>) {
         self.query(
@@ -163,6 +195,12 @@ mod tests {
         out.clear();
         grid.query_radius((95.5, 95.5), 1.0, &mut out);
         assert_eq!(out, vec![2]);
+        // Cells visited with their bounds: box 0's cell is [1, 11] × [1, 11].
+        let mut cells = Vec::new();
+        grid.for_each_cell((0.0, 0.0), (5.0, 5.0), |lo, hi, items| {
+            cells.push((lo, hi, items.to_vec()))
+        });
+        assert_eq!(cells, vec![((1.0, 1.0), (11.0, 11.0), vec![0])]);
     }
 
     #[test]

@@ -15,6 +15,7 @@ mod camera;
 pub mod detection;
 mod geometry;
 pub mod grid;
+mod horizon;
 pub mod occlusion;
 mod world_index;
 

@@ -10,11 +10,13 @@
 //! whose angular extent (seen from the sensor, padded) overlaps it, nearest first. A ray is tested
 //! exactly only against the outlines of its own bin, and the scan stops at the first outline
 //! farther than the corner. Since the extent bounds are conservative, the result is the same as
-//! the all-pairs test ([`super::SensingWorld::visibility_brute_force`]).
+//! the all-pairs test ([`super::SensingWorld::visibility_brute_force`]). Before any bin, a ray
+//! consults the building [`Horizon`], which ends most rays in a town without an exact test.
 
 use core::f32::consts::{PI, TAU};
 
 use super::geometry::{fast_atan2, segment_hits_outline, wrap_angle};
+use super::horizon::Horizon;
 use crate::world::Point;
 
 /// Angular bins of the full circle in the per-observer index (0.7° each).
@@ -61,14 +63,10 @@ pub(super) fn angular_extent(
             return None;
         }
     }
-    let theta = fast_atan2(c.1, c.0);
     if radius <= LARGE_RADIUS_M || d > radius * 4.0 {
-        // Every point of the bounding circle is within asin(r/d) of the centre direction, and
-        // asin(x) <= x / sqrt(1 - x²).
-        let x = radius / d;
-        let half = x / (1.0 - x * x).sqrt() + ANGLE_PAD;
-        return Some((theta - half, theta + half));
+        return circle_extent(sensor, centre, radius);
     }
+    let theta = fast_atan2(c.1, c.0);
     // Exact: each edge sweeps the (signed, < π) angle between its end points; unwrap along the
     // outline. A winding of ±2π means the sensor is inside.
     let rel = |v: &Point| {
@@ -92,6 +90,25 @@ pub(super) fn angular_extent(
         return None;
     }
     Some((theta + lo - ANGLE_PAD, theta + hi + ANGLE_PAD))
+}
+
+/// The angular extent of the disc of `radius` around `centre` seen from `sensor`, padded, or
+/// `None` when the disc holds the sensor.
+pub(super) fn circle_extent(sensor: Point, centre: Point, radius: f32) -> Option<(f32, f32)> {
+    let c = (centre.0 - sensor.0, centre.1 - sensor.1);
+    let d = (c.0 * c.0 + c.1 * c.1).sqrt();
+    if d <= radius * 1.001 + 1e-3 {
+        return None;
+    }
+    let theta = fast_atan2(c.1, c.0);
+    // Every point of the disc is within asin(r/d) of the centre direction, and
+    // asin(x) <= x / sqrt(1 - x²).
+    let x = radius / d;
+    let half = x / (1.0 - x * x).sqrt() + ANGLE_PAD;
+    if half >= PI {
+        return None;
+    }
+    Some((theta - half, theta + half))
 }
 
 /// Lower bound of the distance from `sensor` to an outline (exact for large outlines, the
@@ -130,13 +147,26 @@ pub(super) fn bin_of(angle: f32) -> usize {
     b.clamp(0, ANGULAR_BINS as i64 - 1) as usize
 }
 
+/// The bins an extent covers, unwrapped (`b0 <= b1`, taken modulo [`ANGULAR_BINS`]), or `None`
+/// for every bin.
+pub(super) fn bin_range(extent: Option<(f32, f32)>) -> Option<(i64, i64)> {
+    let scale = ANGULAR_BINS as f32 / TAU;
+    extent.and_then(|(lo, hi)| {
+        let (b0, b1) = (
+            ((lo + PI) * scale).floor() as i64,
+            ((hi + PI) * scale).floor() as i64,
+        );
+        (b1 - b0 + 1 < ANGULAR_BINS as i64).then_some((b0, b1))
+    })
+}
+
 /// Per-observer angular index of occluders, reused between observers (no allocation once warm).
 #[derive(Default)]
 pub(super) struct AngularIndex {
+    /// Building horizon of the current observer; consulted before any bin.
+    pub horizon: Horizon,
     /// Occluders in ascending `min_distance`.
     occluders: Vec<Occluder>,
-    /// Extent per occluder (bin range, unwrapped; `None` = all bins).
-    extents: Vec<Option<(i64, i64)>>,
     /// `starts[b]..starts[b + 1]` indexes `entries` for bin `b`.
     starts: Vec<u32>,
     /// Indices into `occluders`, per bin, ascending (so nearest first).
@@ -144,26 +174,15 @@ pub(super) struct AngularIndex {
 }
 
 impl AngularIndex {
-    /// Rebuilds the index from `(occluder, extent)` pairs (any order).
-    pub fn rebuild(&mut self, items: &mut Vec<(Occluder, Option<(f32, f32)>)>) {
+    /// Rebuilds the bins from `(occluder, bin range)` pairs (any order); the horizon is kept.
+    pub fn rebuild(&mut self, items: &mut [(Occluder, Option<(i64, i64)>)]) {
         items.sort_unstable_by(|a, b| {
             a.0.min_distance
                 .total_cmp(&b.0.min_distance)
                 .then(a.0.id.cmp(&b.0.id))
         });
         self.occluders.clear();
-        self.extents.clear();
-        let scale = ANGULAR_BINS as f32 / TAU;
-        for (occ, ext) in items.iter() {
-            self.occluders.push(*occ);
-            self.extents.push(ext.and_then(|(lo, hi)| {
-                let (b0, b1) = (
-                    ((lo + PI) * scale).floor() as i64,
-                    ((hi + PI) * scale).floor() as i64,
-                );
-                (b1 - b0 + 1 < ANGULAR_BINS as i64).then_some((b0, b1))
-            }));
-        }
+        self.occluders.extend(items.iter().map(|i| i.0));
         self.starts.clear();
         self.starts.resize(ANGULAR_BINS + 1, 0);
         let bins = ANGULAR_BINS as i64;
@@ -171,7 +190,7 @@ impl AngularIndex {
             Some((b0, b1)) => (*b0..=*b1).for_each(|b| f(b.rem_euclid(bins) as usize)),
             None => (0..ANGULAR_BINS).for_each(f),
         };
-        for ext in &self.extents {
+        for (_, ext) in items.iter() {
             for_each_bin(ext, &mut |b| self.starts[b + 1] += 1);
         }
         for b in 0..ANGULAR_BINS {
@@ -181,7 +200,7 @@ impl AngularIndex {
         self.entries.resize(self.starts[ANGULAR_BINS] as usize, 0);
         let mut fill: [u32; ANGULAR_BINS] = [0; ANGULAR_BINS];
         fill.copy_from_slice(&self.starts[..ANGULAR_BINS]);
-        for (i, ext) in self.extents.iter().enumerate() {
+        for (i, (_, ext)) in items.iter().enumerate() {
             let entries = &mut self.entries;
             for_each_bin(ext, &mut |b| {
                 entries[fill[b] as usize] = i as u32;
@@ -202,6 +221,9 @@ impl AngularIndex {
         outline: impl Fn(ShapeId) -> &'a [Point],
     ) -> bool {
         let b = bin_of(angle);
+        if distance > self.horizon.distance[b] {
+            return true; // behind a building edge that covers the whole bin
+        }
         let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);
         for &i in &self.entries[s..e] {
             let occ = self.occluders[i as usize];
@@ -268,7 +290,7 @@ mod tests {
             min_distance: 3.5,
         };
         let mut index = AngularIndex::default();
-        index.rebuild(&mut vec![(occ, ext)]);
+        index.rebuild(&mut [(occ, bin_range(ext))]);
         let get = |id: ShapeId| outlines[id.0 as usize].as_slice();
         assert!(index.blocked((0.0, 0.0), (10.0, 0.0), 0.0, 10.0, ShapeId(7), get));
         // Same ray, but the wall is the target itself.

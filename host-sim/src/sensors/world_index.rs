@@ -8,8 +8,10 @@ use civs_firmware::messages::PerceivedObject;
 use super::camera::CameraConfig;
 use super::geometry::{fast_atan2, segment_hits_outline, wrap_angle};
 use super::grid::UniformGrid;
+use core::f32::consts::{PI, TAU};
+
 use super::occlusion::{
-    angular_extent, min_distance, AngularIndex, Occluder, ShapeId, OBSTACLE_BIT,
+    angular_extent, bin_range, min_distance, AngularIndex, Occluder, ShapeId, OBSTACLE_BIT,
 };
 use super::{Truth, Visibility, FURNITURE};
 use crate::world::{Agent, Map, Point};
@@ -60,6 +62,8 @@ struct StaticShape {
     shape: Shape,
     /// Street furniture is detectable; buildings are not.
     detectable: bool,
+    /// Orientation of the outline (positive signed area).
+    counter_clockwise: bool,
     /// Oriented box along the first edge: centre, heading, length, width.
     centre: Point,
     heading: f32,
@@ -71,9 +75,17 @@ impl StaticShape {
     fn new(outline: Vec<Point>, detectable: bool) -> Self {
         let shape = Shape::new(outline);
         let (centre, heading, length, width) = oriented_box(&shape.outline);
+        let n = shape.outline.len();
+        let twice_area: f32 = (0..n)
+            .map(|i| {
+                let (p, q) = (shape.outline[i], shape.outline[(i + 1) % n]);
+                p.0 * q.1 - q.0 * p.1
+            })
+            .sum();
         StaticShape {
             shape,
             detectable,
+            counter_clockwise: twice_area > 0.0,
             centre,
             heading,
             length,
@@ -140,8 +152,82 @@ pub struct SensingWorld {
 pub(super) struct Scratch {
     near_agents: Vec<u32>,
     near_statics: Vec<u32>,
-    items: Vec<(Occluder, Option<(f32, f32)>)>,
+    candidates: Vec<u32>,
+    stamps: Vec<u32>,
+    generation: u32,
+    items: Vec<(Occluder, Option<(i64, i64)>)>,
+    targets: Vec<ShapeId>,
+    cameras: Vec<WorldCamera>,
     index: AngularIndex,
+}
+
+/// A camera's view in the world frame for one observer: centre direction, half-angle, range.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct WorldCamera {
+    centre: f32,
+    half: f32,
+    range: f32,
+}
+
+/// One observer's sensor position and cameras, in the world frame.
+struct View<'a> {
+    sensor: Point,
+    max_range: f32,
+    cameras: &'a [WorldCamera],
+    /// The heading's unit vector when every camera looks into the half-plane ahead (the
+    /// default rig): then nothing wholly behind the sensor can be seen or hide anything seen.
+    ahead_only: Option<Point>,
+}
+
+impl<'a> View<'a> {
+    fn new(ego: &Agent, cfg: &CameraConfig, buf: &'a mut Vec<WorldCamera>) -> Self {
+        buf.clear();
+        buf.extend(cfg.cameras.iter().map(|c| WorldCamera {
+            centre: wrap_angle(ego.pose.heading + c.yaw_deg.to_radians()),
+            half: c.fov_deg.to_radians() * 0.5,
+            range: c.range_m,
+        }));
+        let ahead = cfg.cameras.iter().all(|c| {
+            wrap_angle(c.yaw_deg.to_radians()).abs() + c.fov_deg.to_radians() * 0.5
+                <= PI / 2.0 + 1e-6
+        });
+        let (sin, cos) = ego.pose.heading.sin_cos();
+        View {
+            sensor: (ego.pose.x, ego.pose.y),
+            max_range: cfg.max_range_m(),
+            cameras: buf,
+            ahead_only: ahead.then_some((cos, sin)),
+        }
+    }
+
+    /// False only for a disc (an outline's bounding circle) that no camera can look into: wholly
+    /// behind the sensor with an ahead-only rig. A cheap cut before any angle is computed.
+    #[inline]
+    fn may_see(&self, centre: Point, radius: f32) -> bool {
+        match self.ahead_only {
+            // A margin of 1 cm over the radius against rounding.
+            Some((hx, hy)) => {
+                (centre.0 - self.sensor.0) * hx + (centre.1 - self.sensor.1) * hy
+                    >= -(radius + 0.01)
+            }
+            None => true,
+        }
+    }
+
+    /// Whether a point in world direction `angle` (in [−π, π]) at `distance` is in some camera's
+    /// view. Both angles lie in [−π, π], so one conditional turn wraps their difference.
+    #[inline]
+    fn sees(&self, angle: f32, distance: f32) -> bool {
+        self.cameras.iter().any(|c| {
+            let mut d = angle - c.centre;
+            if d > PI {
+                d -= TAU;
+            } else if d < -PI {
+                d += TAU;
+            }
+            distance <= c.range && d.abs() <= c.half
+        })
+    }
 }
 
 impl SensingWorld {
@@ -209,22 +295,22 @@ impl SensingWorld {
     /// distance)`, and returns its [`Visibility`] if any is.
     fn target_visibility(
         &self,
-        ego: &Agent,
-        cfg: &CameraConfig,
+        view: &View,
         target: ShapeId,
         truth: Truth,
         blocked: impl Fn(Point, f32, f32) -> bool,
     ) -> Option<Visibility> {
-        let sensor = (ego.pose.x, ego.pose.y);
+        let sensor = view.sensor;
         let shape = self.shape(target);
         let mut visible = 0u32;
         for &corner in &shape.outline {
             let (dx, dy) = (corner.0 - sensor.0, corner.1 - sensor.1);
             let distance = (dx * dx + dy * dy).sqrt();
+            if distance > view.max_range {
+                continue;
+            }
             let angle = fast_atan2(dy, dx);
-            if cfg.sees(wrap_angle(angle - ego.pose.heading), distance)
-                && !blocked(corner, angle, distance)
-            {
+            if view.sees(angle, distance) && !blocked(corner, angle, distance) {
                 visible += 1;
             }
         }
@@ -245,22 +331,60 @@ impl SensingWorld {
         cfg: &CameraConfig,
         s: &mut Scratch,
     ) -> Vec<Visibility> {
-        let sensor = (ego.pose.x, ego.pose.y);
-        let range = cfg.max_range_m();
+        let view = View::new(ego, cfg, &mut s.cameras);
+        let sensor = view.sensor;
+        let range = view.max_range;
         let ego_index = self.agent_by_id.get(&ego.id).copied();
+        // Statics near enough, each once (a generation stamp instead of sort + dedup).
+        s.generation = s.generation.wrapping_add(1);
+        if s.generation == 0 || s.stamps.len() != self.statics.len() {
+            s.stamps.clear();
+            s.stamps.resize(self.statics.len(), 0);
+            s.generation = 1;
+        }
+        s.candidates.clear();
+        self.static_grid
+            .query_radius(sensor, range, &mut s.candidates);
+        s.near_statics.clear();
+        for &i in &s.candidates {
+            let stamp = &mut s.stamps[i as usize];
+            if *stamp != s.generation
+                && view.may_see(
+                    self.statics[i as usize].shape.centre,
+                    self.statics[i as usize].shape.radius,
+                )
+            {
+                *stamp = s.generation;
+                s.near_statics.push(i);
+            }
+        }
         s.near_agents.clear();
         self.agent_grid
             .query_radius(sensor, range + self.max_agent_radius, &mut s.near_agents);
-        s.near_agents.sort_unstable();
-        s.near_statics.clear();
-        self.static_grid
-            .query_radius(sensor, range, &mut s.near_statics);
-        s.near_statics.sort_unstable();
-        s.near_statics.dedup();
-        s.near_agents.retain(|&i| Some(i as usize) != ego_index);
+        s.near_agents.retain(|&i| {
+            let shape = &self.agent_shapes[i as usize];
+            Some(i as usize) != ego_index && view.may_see(shape.centre, shape.radius)
+        });
 
-        // Occluders: everything near enough to cut a ray of length <= range.
+        // The building horizon first, then how far the cameras reach per bin: everything wholly
+        // beyond the reach of its bins is skipped.
+        s.index.horizon.clear();
+        for &i in &s.near_statics {
+            let st = &self.statics[i as usize];
+            if !st.detectable {
+                let outline = &st.shape.outline;
+                s.index
+                    .horizon
+                    .add_outline(sensor, outline, st.counter_clockwise, range);
+            }
+        }
+        let cameras = view.cameras.iter().map(|c| (c.centre, c.half, c.range));
+        s.index.horizon.set_reach(cameras);
+
+        // Occluders (and target candidates): everything near enough to cut a ray of length
+        // <= range and not wholly beyond the horizon.
         s.items.clear();
+        s.targets.clear();
         let ids = s
             .near_agents
             .iter()
@@ -269,52 +393,61 @@ impl SensingWorld {
         for id in ids {
             let shape = self.shape(id);
             let dmin = min_distance(sensor, shape.centre, shape.radius, &shape.outline);
-            if dmin <= range {
-                let extent = angular_extent(sensor, shape.centre, shape.radius, &shape.outline);
-                s.items.push((
-                    Occluder {
-                        id,
-                        min_distance: dmin,
-                    },
-                    extent,
-                ));
+            if dmin > range {
+                continue;
+            }
+            let bins = bin_range(angular_extent(
+                sensor,
+                shape.centre,
+                shape.radius,
+                &shape.outline,
+            ));
+            if dmin > s.index.horizon.reach_over(bins) {
+                continue; // every ray to or through it is already cut by a building
+            }
+            s.items.push((
+                Occluder {
+                    id,
+                    min_distance: dmin,
+                },
+                bins,
+            ));
+            let is_target = id.0 & OBSTACLE_BIT == 0
+                || self.statics[(id.0 & !OBSTACLE_BIT) as usize].detectable;
+            if is_target {
+                s.targets.push(id);
             }
         }
         s.index.rebuild(&mut s.items);
 
         let mut out = Vec::new();
         let index = &s.index;
-        let blocked = |target: ShapeId| {
-            move |corner: Point, angle: f32, distance: f32| {
-                index.blocked(sensor, corner, angle, distance, target, |id| {
-                    self.outline(id)
-                })
-            }
-        };
-        for &i in &s.near_agents {
-            let truth = Truth::Agent(self.agents[i as usize].id);
-            out.extend(self.target_visibility(ego, cfg, ShapeId(i), truth, blocked(ShapeId(i))));
-        }
-        for &i in &s.near_statics {
-            if self.statics[i as usize].detectable {
-                let id = ShapeId(i | OBSTACLE_BIT);
-                out.extend(self.target_visibility(
-                    ego,
-                    cfg,
-                    id,
-                    Truth::Obstacle(i as usize),
-                    blocked(id),
-                ));
-            }
+        s.targets.sort_unstable();
+        for &id in &s.targets {
+            let truth = self.truth_of(id);
+            let blocked = |corner: Point, angle: f32, distance: f32| {
+                index.blocked(sensor, corner, angle, distance, id, |o| self.outline(o))
+            };
+            out.extend(self.target_visibility(&view, id, truth, blocked));
         }
         out
+    }
+
+    fn truth_of(&self, id: ShapeId) -> Truth {
+        if id.0 & OBSTACLE_BIT != 0 {
+            Truth::Obstacle((id.0 & !OBSTACLE_BIT) as usize)
+        } else {
+            Truth::Agent(self.agents[id.0 as usize].id)
+        }
     }
 
     /// The all-pairs reference: every corner of every object tested against every other outline.
     /// Slow (for tests and benchmarks); equal to [`SensingWorld::visibility`] by construction of
     /// the index.
     pub fn visibility_brute_force(&self, ego: &Agent, cfg: &CameraConfig) -> Vec<Visibility> {
-        let sensor = (ego.pose.x, ego.pose.y);
+        let mut cameras = Vec::new();
+        let view = View::new(ego, cfg, &mut cameras);
+        let sensor = view.sensor;
         let ego_index = self.agent_by_id.get(&ego.id).copied();
         let others: Vec<ShapeId> = (0..self.agents.len() as u32)
             .filter(|&i| Some(i as usize) != ego_index)
@@ -333,13 +466,13 @@ impl SensingWorld {
         for (i, a) in self.agents.iter().enumerate() {
             if Some(i) != ego_index {
                 let id = ShapeId(i as u32);
-                out.extend(self.target_visibility(ego, cfg, id, Truth::Agent(a.id), blocked(id)));
+                out.extend(self.target_visibility(&view, id, Truth::Agent(a.id), blocked(id)));
             }
         }
         for (i, st) in self.statics.iter().enumerate() {
             if st.detectable {
                 let id = ShapeId(i as u32 | OBSTACLE_BIT);
-                out.extend(self.target_visibility(ego, cfg, id, Truth::Obstacle(i), blocked(id)));
+                out.extend(self.target_visibility(&view, id, Truth::Obstacle(i), blocked(id)));
             }
         }
         out
@@ -377,5 +510,47 @@ impl SensingWorld {
             width,
             confidence: 100,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::AgentKind;
+    use civs_firmware::messages::Pose;
+
+    #[test]
+    fn world_frame_view_agrees_with_the_camera_rig_away_from_fov_edges() {
+        let cfg = CameraConfig::default();
+        let mut disagreements = 0;
+        for h in 0..72 {
+            let heading = wrap_angle(h as f32 * 5.3f32.to_radians());
+            let ego = Agent {
+                id: 0,
+                kind: AgentKind::ConnectedCar,
+                pose: Pose {
+                    x: 0.0,
+                    y: 0.0,
+                    heading,
+                },
+                speed: 0.0,
+                acceleration: 0.0,
+                length: 4.54,
+                width: 1.76,
+            };
+            let mut buf = Vec::new();
+            let view = View::new(&ego, &cfg, &mut buf);
+            for a in 0..720 {
+                let angle = wrap_angle(a as f32 * 0.5f32.to_radians() + 0.001);
+                let relative = wrap_angle(angle - heading);
+                if (relative.abs() - PI / 2.0).abs() < 1e-4 {
+                    continue; // on the edge of the field of view
+                }
+                if view.sees(angle, 50.0) != cfg.sees(relative, 50.0) {
+                    disagreements += 1;
+                }
+            }
+        }
+        assert_eq!(disagreements, 0);
     }
 }

@@ -1,0 +1,88 @@
+//! "Which stations are within `r` of this point", in ascending slice order, fast for both a
+//! small dense town (a linear scan) and a large sparse network (a uniform grid, then a sort).
+
+use crate::sensors::grid::UniformGrid;
+use crate::world::Point;
+
+/// Grid cell side, metres.
+const GRID_CELL_M: f32 = 100.0;
+
+/// Points indexed for radius queries.
+pub(super) struct Neighbourhood<'a> {
+    points: &'a [Point],
+    grid: UniformGrid,
+    /// Side of the points' bounding box, metres: queries at least this wide scan linearly.
+    extent: f32,
+}
+
+impl<'a> Neighbourhood<'a> {
+    /// Indexes `points`.
+    pub fn new(points: &'a [Point]) -> Self {
+        let finite = points.iter().filter(|p| p.0.is_finite() && p.1.is_finite());
+        let (mut lo, mut hi) = (
+            (f32::INFINITY, f32::INFINITY),
+            (f32::NEG_INFINITY, f32::NEG_INFINITY),
+        );
+        for p in finite {
+            lo = (lo.0.min(p.0), lo.1.min(p.1));
+            hi = (hi.0.max(p.0), hi.1.max(p.1));
+        }
+        let extent = (hi.0 - lo.0).max(hi.1 - lo.1).max(0.0);
+        Neighbourhood {
+            points,
+            grid: UniformGrid::from_points(GRID_CELL_M, points),
+            extent,
+        }
+    }
+
+    /// Appends `(index, distance)` of every point within `radius` (inclusive) of `centre`, in
+    /// ascending index order; distances are computed in f64 so boundary cases are exact.
+    pub fn within(
+        &self,
+        centre: Point,
+        radius: f64,
+        out: &mut Vec<(u32, f32)>,
+        scratch: &mut Vec<u32>,
+    ) {
+        let r2 = radius * radius;
+        let mut test = |i: u32| {
+            let p = self.points[i as usize];
+            let (dx, dy) = (p.0 as f64 - centre.0 as f64, p.1 as f64 - centre.1 as f64);
+            let d2 = dx * dx + dy * dy;
+            if d2 <= r2 {
+                out.push((i, d2.sqrt() as f32));
+            }
+        };
+        if radius as f32 * 2.0 >= self.extent {
+            // The query covers (nearly) everything: a scan is cheaper than cells and a sort.
+            (0..self.points.len() as u32).for_each(&mut test);
+        } else {
+            scratch.clear();
+            self.grid.query_radius(centre, radius as f32 + 1.0, scratch);
+            scratch.sort_unstable();
+            scratch.iter().for_each(|&i| test(i));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scan_and_grid_paths_give_the_same_ascending_answer() {
+        // 50 points on a 2 km line, 40 m apart: within 100 m of x = 1000 are x = 920..1080.
+        let points: Vec<Point> = (0..50).map(|i| (i as f32 * 40.0, 0.0)).collect();
+        let n = Neighbourhood::new(&points);
+        let (mut out, mut scratch) = (Vec::new(), Vec::new());
+        n.within((1000.0, 0.0), 100.0, &mut out, &mut scratch);
+        let idx: Vec<u32> = out.iter().map(|o| o.0).collect();
+        assert_eq!(idx, vec![23, 24, 25, 26, 27]);
+        assert_eq!(out[0].1, 80.0);
+        // A radius wider than the extent takes the scan path: all 50, in order.
+        out.clear();
+        n.within((1000.0, 0.0), 1500.0, &mut out, &mut scratch);
+        assert_eq!(out.len(), 50);
+        assert!(out.windows(2).all(|w| w[0].0 < w[1].0));
+    }
+}
