@@ -141,3 +141,44 @@ fn a_gzipped_trace_is_refused_with_the_command_to_unpack_it() {
         format!("{p} is gzip-compressed; decompress it first (`gunzip -k {p}`)")
     );
 }
+
+#[test]
+fn vehicle_types_of_the_route_files_give_classes_and_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let routes = dir.path().join("my.rou.xml");
+    std::fs::write(
+        &routes,
+        r#"<routes>
+    <vType id="coach" vClass="bus"/>
+    <vType id="van" vClass="delivery" length="5.5"/>
+</routes>
+"#,
+    )
+    .unwrap();
+    let trace = dir.path().join("fcd.xml");
+    std::fs::write(
+        &trace,
+        r#"<fcd-export>
+    <timestep time="5.00">
+        <vehicle id="a" x="0" y="0" angle="90" type="coach" speed="0"/>
+        <vehicle id="b" x="0" y="0" angle="90" type="van" speed="0"/>
+    </timestep>
+</fcd-export>
+"#,
+    )
+    .unwrap();
+    let opts = FcdOptions::with_route_files(&[&routes]).unwrap();
+    let mut fcd = FcdTraffic::open(&trace, &opts).unwrap();
+    let agents = fcd.step(0.1).unwrap();
+    // vClass bus without a length: SUMO's bus default 12 m × 2.5 m.
+    assert_eq!(
+        (agents[0].kind, agents[0].length, agents[0].width),
+        (AgentKind::Bus, 12.0, 2.5)
+    );
+    // delivery is a truck for us; its own length, SUMO's delivery width 2.16 m.
+    assert_eq!(
+        (agents[1].kind, agents[1].length, agents[1].width),
+        (AgentKind::Truck, 5.5, 2.16)
+    );
+    assert_eq!(fcd.time_s(), Some(5.0));
+}

@@ -113,3 +113,41 @@ fn a_broken_network_names_the_file_and_line() {
         "{err}"
     );
 }
+
+#[test]
+fn coordinates_are_network_coordinates_with_the_offset_already_applied() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let shifted = dir.path().join("shifted.net.xml");
+    let out = std::process::Command::new(sumo_common::tool(&install, "netconvert"))
+        .arg("-s")
+        .arg(&net)
+        .args(["--offset.x", "100", "--offset.y", "-50", "-o"])
+        .arg(&shifted)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "netconvert: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let info = civs_sim::sumo::net::read_net_info(&shifted, None).unwrap();
+    // netconvert moved every coordinate by the offset and recorded it; we use the moved
+    // coordinates as they are (as TraCI and FCD report them) and keep the offset.
+    assert_eq!(info.net_offset, (100.0, -50.0));
+    let b1 = info.map.junctions.iter().find(|j| j.id == "B1").unwrap();
+    assert_eq!(b1.center, (165.0, 15.0));
+    let ((x0, y0), _) = info.map.bounds;
+    assert!(
+        (x0 - 98.4).abs() < 1e-3 && (y0 + 51.6).abs() < 1e-3,
+        "{:?}",
+        info.map.bounds
+    );
+    // 48 normal edges, all open to every class we generate trips for.
+    assert_eq!(info.edges.len(), 48);
+    assert!(info
+        .edges
+        .iter()
+        .all(|e| e.allows(civs_sim::sumo::net::TripClass::Bus)));
+}

@@ -79,6 +79,17 @@ pub struct EdgeInfo {
 }
 
 impl EdgeInfo {
+    /// An edge open to every class, for unit tests elsewhere in the crate.
+    #[cfg(test)]
+    pub(crate) fn for_tests(id: &str, midpoint: Point) -> Self {
+        EdgeInfo {
+            id: id.to_string(),
+            midpoint,
+            length_m: 100.0,
+            allowed: u8::MAX,
+        }
+    }
+
     /// Whether some lane of this edge admits `class`.
     pub fn allows(&self, class: TripClass) -> bool {
         self.allowed & class.bit() != 0

@@ -241,3 +241,97 @@ fn waypoints<'a>(usable: &[&'a EdgeInfo], distance_m: f64, rng: &mut impl Rng) -
     }
     chosen.into_iter().map(|e| e.id.as_str()).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::Map;
+
+    /// Four edges on the corners of a 100 m square (midpoints only matter).
+    fn square() -> NetInfo {
+        let edge = |id: &str, x: f32, y: f32| EdgeInfo::for_tests(id, (x, y));
+        NetInfo {
+            map: Map::default(),
+            net_offset: (0.0, 0.0),
+            edges: vec![
+                edge("a", 0.0, 0.0),
+                edge("b", 100.0, 0.0),
+                edge("c", 100.0, 100.0),
+                edge("d", 0.0, 100.0),
+            ],
+        }
+    }
+
+    #[test]
+    fn trips_are_deterministic_long_enough_and_typed() {
+        let spec = TripSpec {
+            connected: 3,
+            buses: 1,
+            trucks: 0,
+            bicycles: 1,
+            pedestrians: 1,
+            duration_s: 10.0,
+            depart_interval_s: 0.5,
+        };
+        let out = Path::new("t.rou.xml");
+        let text = random_trips(&square(), &spec, 42, out).unwrap();
+        assert_eq!(text, random_trips(&square(), &spec, 42, out).unwrap());
+        assert_ne!(text, random_trips(&square(), &spec, 43, out).unwrap());
+        assert_eq!(text.matches("type=\"civs_connected\"").count(), 3);
+        assert_eq!(text.matches("type=\"civs_bus\"").count(), 1);
+        assert_eq!(text.matches("<person ").count(), 1);
+        // Departures every 0.5 s: the sixth road user departs at 2.50 s.
+        assert!(text.contains("depart=\"2.50\""));
+        // A car must cover 10 s × 13.89 m/s = 138.9 m between the midpoints of its edges
+        // (corners of a 100 m square): one diagonal hop (141.4 m) or two sides.
+        let at = |id: &str| match id {
+            "a" => (0.0, 0.0),
+            "b" => (100.0, 0.0),
+            "c" => (100.0, 100.0),
+            _ => (0.0, 100.0),
+        };
+        let attr = |line: &str, key: &str| {
+            line.split(&format!(" {key}=\""))
+                .nth(1)
+                .map(|rest| rest[..rest.find('"').unwrap()].to_string())
+        };
+        for line in text
+            .lines()
+            .filter(|l| l.contains("civs_connected\" depart"))
+        {
+            let mut edges = vec![attr(line, "from").unwrap()];
+            edges.extend(
+                attr(line, "via")
+                    .map(|v| v.split(' ').map(String::from).collect::<Vec<_>>())
+                    .unwrap_or_default(),
+            );
+            edges.push(attr(line, "to").unwrap());
+            let covered: f64 = edges
+                .windows(2)
+                .map(|w| {
+                    let (p, q): ((f64, f64), (f64, f64)) = (at(&w[0]), at(&w[1]));
+                    assert_ne!(w[0], w[1], "{line}");
+                    ((q.0 - p.0).powi(2) + (q.1 - p.1).powi(2)).sqrt()
+                })
+                .sum();
+            assert!(covered >= 138.9, "{line}: {covered} m");
+        }
+        // A pedestrian covers 10 s × 1.39 m/s = 13.9 m: one walk.
+        assert_eq!(text.matches("<walk ").count(), 1);
+    }
+
+    #[test]
+    fn a_network_without_edges_for_a_class_is_an_error() {
+        let mut net = square();
+        net.edges.truncate(1);
+        let spec = TripSpec {
+            connected: 1,
+            ..TripSpec::default()
+        };
+        let err = random_trips(&net, &spec, 1, Path::new("t.rou.xml")).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "t.rou.xml: fewer than two edges admit vClass `passenger`, cannot generate its trips"
+        );
+    }
+}
