@@ -300,3 +300,83 @@ fn the_sumo_child_is_the_sumo_binary_and_is_gone_after_drop() {
     drop(traci);
     assert!(!proc_dir.exists(), "SUMO (pid {pid}) still runs after drop");
 }
+
+/// Distance from point `p` to segment `ab`.
+fn point_segment(p: (f32, f32), a: (f32, f32), b: (f32, f32)) -> f32 {
+    let (abx, aby) = (b.0 - a.0, b.1 - a.1);
+    let len2 = abx * abx + aby * aby;
+    let t = if len2 > 0.0 {
+        (((p.0 - a.0) * abx + (p.1 - a.1) * aby) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    ((p.0 - a.0 - t * abx).powi(2) + (p.1 - a.1 - t * aby).powi(2)).sqrt()
+}
+
+#[test]
+fn an_irregular_random_network_works_end_to_end() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = dir.path().join("rand.net.xml");
+    let out = Command::new(sumo_common::tool(&install, "netgenerate"))
+        .args(["--rand", "--rand.iterations", "60", "--seed", "3", "-o"])
+        .arg(&net)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "netgenerate: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let map = civs_sim::sumo::read_net(&net, None).unwrap();
+    // 60 random nodes, all priority junctions (dead ends are not junctions).
+    assert!(
+        map.junctions.len() >= 40 && map.junctions.len() <= 60,
+        "{} junctions",
+        map.junctions.len()
+    );
+    assert!(
+        map.obstacles.len() > 50,
+        "{} occluders",
+        map.obstacles.len()
+    );
+    // No occluder corner lies on a lane (closer to its centre line than half its width).
+    for o in &map.obstacles {
+        for &p in &o.outline {
+            for lane in &map.lanes {
+                for w in lane.shape.windows(2) {
+                    assert!(
+                        point_segment(p, w[0], w[1]) >= lane.width * 0.5,
+                        "occluder corner {p:?} on lane {}",
+                        lane.id
+                    );
+                }
+            }
+        }
+    }
+    // Random trips on it (some may be unroutable: SUMO drops those), driven over TraCI.
+    let mut opts = SumoOptions::new(&net);
+    opts.install = Some(install);
+    opts.trips = TripSpec {
+        connected: 20,
+        duration_s: 10.0,
+        ..TripSpec::default()
+    };
+    let mut traci = TraciTraffic::launch(&opts).unwrap();
+    let ((x0, y0), (x1, y1)) = map.bounds;
+    let mut seen = 0;
+    for _ in 0..100 {
+        for a in traci.step(DT).unwrap() {
+            assert!(
+                a.pose.x >= x0 - 5.0
+                    && a.pose.x <= x1 + 5.0
+                    && a.pose.y >= y0 - 5.0
+                    && a.pose.y <= y1 + 5.0,
+                "{a:?} outside {:?}",
+                map.bounds
+            );
+            seen += 1;
+        }
+    }
+    assert!(seen > 20 * 50, "only {seen} agent-ticks");
+}
