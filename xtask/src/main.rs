@@ -27,7 +27,11 @@ fn main() -> ExitCode {
     let root = workspace_root();
     let result = match args.first().map(String::as_str) {
         Some("qemu") if args.len() == 1 => qemu_cmd::run(&root),
-        Some("test") if args.len() == 1 => test_cmd::run(&root),
+        Some("test") if args.len() == 1 => match test_cmd::run(&root) {
+            // The failed steps are named in the closing lines already.
+            Ok(false) => return ExitCode::FAILURE,
+            other => other.map(|_| ()),
+        },
         Some("help" | "-h" | "--help") => {
             println!("{USAGE}");
             return ExitCode::SUCCESS;
