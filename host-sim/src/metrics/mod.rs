@@ -44,7 +44,7 @@ pub use summary::{AgeOfInformation, DistanceBin, MetricsSummary};
 use history::TickHistory;
 use ids::IdMap;
 
-use crate::world::Agent;
+use crate::world::{Agent, AgentKind};
 
 /// Network-load levels ψ (`DESIGN.md` §1: 1 = no neighbours … 5 = congested).
 pub const PSI_LEVELS: usize = 5;
@@ -368,7 +368,9 @@ impl Metrics {
                         .iter()
                         .find(|(_, h, i)| h.cpm_reported(*i, a.id))
                         .map(|(age, _, _)| *age);
-                    let heard = past.iter().any(|(_, h, i)| h.heard_from(*i, a.id));
+                    // Only connected cars send BSMs and CPMs.
+                    let heard = a.kind == AgentKind::ConnectedCar
+                        && past.iter().any(|(_, h, i)| h.heard_from(*i, a.id));
                     c.known_local += u64::from(local);
                     c.known += u64::from(local || cpm_age.is_some());
                     c.ear_known += u64::from(heard || cpm_age.is_some());
