@@ -235,3 +235,32 @@ fn maps_are_deterministic() {
         builtin("town02").unwrap().obstacles
     );
 }
+
+#[test]
+fn dead_ends_get_u_turns_and_stray_lanes_are_errors() {
+    // One segment between two nodes: both ends are dead ends, so each lane's only way on is
+    // the U-turn into the other.
+    let mut spec = civs_sim::map::grid::GridSpec::town02();
+    spec.columns = 2;
+    spec.rows = 1;
+    spec.with_obstacles = false;
+    let map = spec.build();
+    assert_eq!(map.lanes.len(), 2);
+    let graph = LaneGraph::build(&map).unwrap();
+    assert_eq!(graph.successors[0].len(), 1);
+    assert_eq!(graph.successors[0][0].to, 1);
+    assert_eq!(graph.successors[0][0].turn, Turn::UTurn);
+    assert_eq!(graph.successors[1][0].to, 0);
+    // A lane ending 40 m from the nearest junction centre has nowhere to go.
+    let mut stray = map.clone();
+    stray.lanes[0].shape[1] = (105.0, -1.75);
+    match LaneGraph::build(&stray) {
+        Err(MapError::LaneEndsNowhere {
+            lane, distance_m, ..
+        }) => {
+            assert_eq!(lane, "j0_0>j1_0");
+            assert!((distance_m - (40.0f32.powi(2) + 1.75f32.powi(2)).sqrt()).abs() < 1e-3);
+        }
+        other => panic!("expected LaneEndsNowhere, got {other:?}"),
+    }
+}

@@ -188,3 +188,43 @@ fn priority_junctions_let_vehicles_roll_through() {
         list.len()
     );
 }
+
+#[test]
+fn vehicles_turn_round_at_dead_ends() {
+    // One 65 m road with two dead ends: 45 m lanes each way, U-turns at both ends. Four cars
+    // keep circulating: each passes a junction 10 times in 120 s (a 90 m lap plus two short
+    // U-turns takes about 24 s); a stuck car would pass at most once.
+    let mut spec = GridSpec::town02();
+    spec.columns = 2;
+    spec.rows = 1;
+    spec.with_obstacles = false;
+    let map = spec.build();
+    let cfg = TrafficConfig {
+        connected: 4,
+        bus_share: 0.0,
+        truck_share: 0.0,
+        bicycle_share: 0.0,
+        pedestrian_share: 0.0,
+        ..TrafficConfig::default()
+    };
+    let mut t = BuiltinTraffic::new(&map, &cfg, 2).unwrap();
+    let mut passes = [0usize; 4];
+    let mut before: Vec<Segment> = t.vehicles().iter().map(|v| v.segment).collect();
+    for _ in 0..1200 {
+        t.step(0.1).unwrap();
+        for (i, v) in t.vehicles().iter().enumerate() {
+            if matches!(
+                (before[i], v.segment),
+                (Segment::Lane(_), Segment::Movement(_))
+            ) {
+                passes[i] += 1;
+            }
+            before[i] = v.segment;
+        }
+    }
+    eprintln!("junction passes per car: {passes:?}");
+    assert!(
+        passes.iter().all(|&p| p >= 6),
+        "junction passes per car: {passes:?}"
+    );
+}

@@ -136,60 +136,43 @@ impl TrafficConfig {
     }
 
     fn validate(&self) -> Result<(), BuiltinTrafficError> {
-        let checks: [(&'static str, f32, bool); 12] = [
-            ("car_share", self.car_share, self.car_share >= 0.0),
-            ("bus_share", self.bus_share, self.bus_share >= 0.0),
-            ("truck_share", self.truck_share, self.truck_share >= 0.0),
-            (
-                "bicycle_share",
-                self.bicycle_share,
-                self.bicycle_share >= 0.0,
-            ),
-            (
-                "pedestrian_share",
-                self.pedestrian_share,
-                self.pedestrian_share >= 0.0,
-            ),
-            (
-                "bicycle_speed_mps",
-                self.bicycle_speed_mps,
-                self.bicycle_speed_mps > 0.0,
-            ),
-            (
-                "pedestrian_speed_mps",
-                self.pedestrian_speed_mps,
-                self.pedestrian_speed_mps >= 0.0,
-            ),
-            (
-                "idm.time_headway_s",
-                self.idm.time_headway_s,
-                self.idm.time_headway_s >= 0.0,
-            ),
-            (
-                "idm.max_accel_mps2",
-                self.idm.max_accel_mps2,
-                self.idm.max_accel_mps2 > 0.0,
-            ),
+        // (key, value, must be > 0 rather than >= 0)
+        let (idm, sig) = (&self.idm, &self.signal);
+        let checks: [(&'static str, f32, bool); 18] = [
+            ("car_share", self.car_share, false),
+            ("bus_share", self.bus_share, false),
+            ("truck_share", self.truck_share, false),
+            ("bicycle_share", self.bicycle_share, false),
+            ("pedestrian_share", self.pedestrian_share, false),
+            ("bicycle_speed_mps", self.bicycle_speed_mps, true),
+            ("pedestrian_speed_mps", self.pedestrian_speed_mps, false),
+            ("idm.time_headway_s", idm.time_headway_s, false),
+            ("idm.max_accel_mps2", idm.max_accel_mps2, true),
             (
                 "idm.comfortable_decel_mps2",
-                self.idm.comfortable_decel_mps2,
-                self.idm.comfortable_decel_mps2 > 0.0,
+                idm.comfortable_decel_mps2,
+                true,
             ),
-            (
-                "idm.min_gap_m",
-                self.idm.min_gap_m,
-                self.idm.min_gap_m > 0.0,
-            ),
-            (
-                "signal.green_s",
-                self.signal.green_s,
-                self.signal.green_s > 0.0,
-            ),
+            ("idm.min_gap_m", idm.min_gap_m, true),
+            ("idm.delta", idm.delta, true),
+            ("idm.max_decel_mps2", idm.max_decel_mps2, true),
+            ("signal.green_s", sig.green_s, true),
+            ("signal.amber_s", sig.amber_s, false),
+            ("signal.all_red_s", sig.all_red_s, false),
+            ("junction_approach_m", self.junction_approach_m, true),
+            ("reroute_after_s", self.reroute_after_s, false),
         ];
-        for (key, value, ok) in checks {
-            if !ok || !value.is_finite() {
+        for (key, value, positive) in checks {
+            let ok = value.is_finite() && if positive { value > 0.0 } else { value >= 0.0 };
+            if !ok {
                 return Err(BuiltinTrafficError::InvalidConfig { key, value });
             }
+        }
+        if !sig.offset_step_s.is_finite() {
+            return Err(BuiltinTrafficError::InvalidConfig {
+                key: "signal.offset_step_s",
+                value: sig.offset_step_s,
+            });
         }
         Ok(())
     }
@@ -245,7 +228,8 @@ pub enum BuiltinTrafficError {
         /// Spacing, metres.
         spacing_m: f32,
     },
-    /// A configuration value is out of range.
+    /// A configuration value is out of range (negative, or zero where it must be positive,
+    /// or not finite).
     #[error("traffic configuration: `{key}` = {value} is out of range")]
     InvalidConfig {
         /// The key.
