@@ -8,12 +8,13 @@
 //! lane never conflict (their vehicles follow each other). A second table does the same with
 //! car-sized sweeps, for when both vehicles are no bigger than a car ([`Junctions::conflict`]).
 //!
-//! Long vehicles cut inside curves, so a bus turning at a small junction can reach over a
-//! vehicle waiting at another approach. Each entry lane therefore gets a stop line set back from
-//! its end just far enough (in 0.5 m steps up to [`MAX_SETBACK_M`]) that no other movement's
-//! sweep reaches a largest vehicle waiting there, and each exit lane a release point (at least
-//! [`RELEASE_MARGIN_M`], at most [`MAX_RELEASE_M`] in) past which a vehicle's rear is clear of
-//! every other sweep. This is what makes "vehicles on compatible movements, waiting or
+//! Long vehicles cut inside curves and swing out at their ends, so a bus turning at a small
+//! junction can reach over a vehicle waiting at another approach. Each entry lane therefore
+//! gets, per vehicle size class, a stop line set back from its end just far enough (in 0.5 m
+//! steps up to [`MAX_SETBACK_M`]) that no other movement's sweep reaches a vehicle of that
+//! class waiting there, and each exit lane a release point (at least [`RELEASE_MARGIN_M`], at
+//! most [`MAX_RELEASE_M`] in) past which a vehicle's rear is clear of every other sweep. This
+//! is what makes "vehicles on compatible movements, waiting or
 //! released, never overlap" true by construction.
 
 use serde::{Deserialize, Serialize};
