@@ -49,9 +49,8 @@ fn object(id: u16, class: ObjectClass, ahead: f32, left: f32, size: (f32, f32)) 
 const CAR: (f32, f32) = (4.54, 1.76);
 const TRUCK: (f32, f32) = (12.0, 2.5);
 
-/// The frames of every tick.
-pub fn frames() -> Vec<WireMessage> {
-    let mut rng = ChaCha8Rng::seed_from_u64(SEED);
+/// The frames of every tick, jittered by draws from `rng`.
+pub fn frames(rng: &mut impl Rng) -> Vec<WireMessage> {
     let mut frames = Vec::new();
     let ticks = (FIRST_TICK..)
         .filter(|&t| t != SKIPPED_TICK)
@@ -138,7 +137,7 @@ pub fn frames() -> Vec<WireMessage> {
                 acceleration: 0.0,
             };
             if station < 2 + CPM_SENDERS {
-                frames.push(WireMessage::V2xCpm(cpm_of(&bsm, &ego, &mut rng)));
+                frames.push(WireMessage::V2xCpm(cpm_of(&bsm, &ego, rng)));
             } else {
                 frames.push(WireMessage::V2xBsm(bsm));
             }
@@ -149,7 +148,7 @@ pub fn frames() -> Vec<WireMessage> {
 }
 
 /// A CPM of `sender`: what it perceives of the ego's street, in its own frame.
-fn cpm_of(sender: &Bsm, ego: &Bsm, rng: &mut ChaCha8Rng) -> Cpm {
+fn cpm_of(sender: &Bsm, ego: &Bsm, rng: &mut impl Rng) -> Cpm {
     let mut objects = ObjectList::new();
     // The world points it reports: the ego, the truck, and a parked car 65 m ahead of the ego.
     let world = [
@@ -174,11 +173,11 @@ fn cpm_of(sender: &Bsm, ego: &Bsm, rng: &mut ChaCha8Rng) -> Cpm {
     }
 }
 
-/// The script bytes: every frame, framed as on the wire.
+/// The script bytes: every frame of the scene seeded with [`SEED`], framed as on the wire.
 pub fn script() -> Result<Vec<u8>, EncodeError> {
     let mut bytes = Vec::new();
     let mut frame = vec![0u8; MAX_FRAME];
-    for message in frames() {
+    for message in frames(&mut ChaCha8Rng::seed_from_u64(SEED)) {
         let len = wire::encode(&message, &mut frame)?;
         bytes.extend_from_slice(&frame[..len]);
     }
@@ -199,7 +198,7 @@ mod tests {
         let decision = Decision::from_blob(ObuConfig::PAPER, &blob).unwrap();
         let mut inbox: Box<Inbox> = Box::default();
         let mut out = Vec::new();
-        for m in frames() {
+        for m in frames(&mut ChaCha8Rng::seed_from_u64(SEED)) {
             if let InboxEvent::TickReady { tick } = inbox.accept(m) {
                 let inputs = inbox.inputs().unwrap();
                 out.push((
@@ -210,6 +209,17 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn the_scene_is_a_function_of_its_seed() {
+        assert_eq!(script().unwrap(), script().unwrap());
+        let other = frames(&mut ChaCha8Rng::seed_from_u64(SEED + 1));
+        assert_ne!(frames(&mut ChaCha8Rng::seed_from_u64(SEED)), other);
+        assert_eq!(
+            other.len(),
+            frames(&mut ChaCha8Rng::seed_from_u64(SEED)).len()
+        );
     }
 
     #[test]
