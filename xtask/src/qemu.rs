@@ -81,3 +81,47 @@ fn join(thread: std::thread::JoinHandle<std::io::Result<String>>, which: &str) -
         Err(_) => bail!("the thread reading QEMU {which} panicked"),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    /// A stand-in for QEMU: a shell script with `body`, ignoring its arguments.
+    fn fake_qemu(name: &str, body: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("xtask-qemu-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        std::fs::write(&path, format!("#!/bin/sh\n{body}\n")).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        path
+    }
+
+    #[test]
+    fn output_of_a_clean_exit_is_returned() {
+        let qemu = fake_qemu("ok", "echo record one; echo oops >&2; exit 0");
+        let run = run(&qemu, Path::new("image.elf"), Duration::from_secs(60)).unwrap();
+        assert_eq!(
+            (run.stdout.as_str(), run.stderr.as_str()),
+            ("record one\n", "oops\n")
+        );
+    }
+
+    #[test]
+    fn a_failing_image_fails_with_its_output() {
+        let qemu = fake_qemu("fail", "echo 'panic: at main.rs' >&2; exit 1");
+        let err = run(&qemu, Path::new("image.elf"), Duration::from_secs(60)).unwrap_err();
+        let err = err.to_string();
+        assert!(
+            err.contains("exit status: 1") && err.contains("panic: at main.rs"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_hanging_image_is_killed_at_the_timeout() {
+        let qemu = fake_qemu("hang", "exec sleep 600");
+        let err = run(&qemu, Path::new("image.elf"), Duration::from_millis(300)).unwrap_err();
+        assert!(err.to_string().contains("longer than its timeout"), "{err}");
+    }
+}
