@@ -1,10 +1,11 @@
-//! Traffic invariants at the paper's highest density: no two outlines overlap, vehicles keep
-//! moving, every junction entry respects the control.
+//! Traffic invariants at the paper's highest density: no two outlines overlap and vehicles keep
+//! moving (junction control is tested in `traffic_junctions.rs`).
 //!
-//! Thresholds, with what the model does (seed 1/2, 60 s) in brackets:
-//! - no road vehicle may stand still for 60 s or more [about 30 s]: a traffic-light cycle is
+//! Thresholds, with what the model does in brackets (town02: seed 1 over the paper's 160 s
+//! scenario; town01: seed 2 over 60 s):
+//! - no road vehicle may stand still for 60 s or more [26 to 38 s]: a traffic-light cycle is
 //!   34 s, so a vehicle waiting that long is stuck, not queued; a gridlock stands for ever;
-//! - mean speed of the road vehicles over the last 10 s: town02 > 0.4 m/s [0.83], town01 >
+//! - mean speed of the road vehicles over the last 10 s: town02 > 0.4 m/s [0.82], town01 >
 //!   0.8 m/s [1.6]. 200 connected cars + 20 others take about 1 600 m of town02's 2 090 m of
 //!   queueing lane length (cars 4.54 m + 2.5 m standstill gap), three quarters of jam density,
 //!   so the flow is slow; a gridlocked network's mean speed falls to 0 within a minute.
@@ -135,7 +136,7 @@ fn run(map_name: &str, connected: usize, seconds: f32, seed: u64) -> Outcome {
 
 #[test]
 fn town02_200_connected_no_overlap_and_moving() {
-    let o = run("town02", 200, 60.0, 1);
+    let o = run("town02", 200, 160.0, 1);
     // 200 connected + 4 buses + 6 trucks + 10 bicycles (default shares 0.02, 0.03, 0.05).
     assert_eq!(o.road_vehicles, 220);
     eprintln!(
