@@ -17,8 +17,8 @@ use crate::record::{Cost, Record, Verdict};
 use crate::Meter;
 
 /// CPMs one replayed tick may carry. The firmware's default (64 CPMs of 64 objects, ~150 kB) is
-/// for a host-side OBU; the image keeps its inbox in RAM with room for 8 (~19 kB), and the host
-/// replay uses the same capacities so overflow behaves alike.
+/// for a host-side OBU; the image keeps its inbox in RAM with room for 8 (~24 kB with the 256
+/// BSMs), and the host replay uses the same capacities so overflow behaves alike.
 pub const REPLAY_MAX_CPMS: usize = 8;
 
 /// The inbox both sides of the replay use.
