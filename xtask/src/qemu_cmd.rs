@@ -102,6 +102,16 @@ pub fn run(root: &Path) -> Result<()> {
         agreement.f32_max_abs_diff,
         agreement.states - transmits,
     );
+    let mean = |f: fn(&Record) -> u64| {
+        image_records.iter().map(f).sum::<u64>() / image_records.len() as u64
+    };
+    println!(
+        "xtask qemu: mean instructions per stage: projection {}, ψ {}, forward int8 {per_pass}, \
+         forward f32 {}",
+        mean(|r| r.cost.projection),
+        mean(|r| r.cost.psi),
+        mean(|r| r.cost.forward_f32),
+    );
     let summary = Summary {
         states: agreement.states,
         instructions_per_pass: per_pass,
