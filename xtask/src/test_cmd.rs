@@ -61,6 +61,17 @@ const FMT: Step = Step {
     name: "cargo fmt --check",
     args: &["fmt", "--all", "--", "--check"],
 };
+/// `hil/m4` is outside the workspace, so `--all` does not reach it.
+const FMT_M4: Step = Step {
+    name: "cargo fmt --check (hil/m4)",
+    args: &[
+        "fmt",
+        "--manifest-path",
+        "hil/m4/Cargo.toml",
+        "--",
+        "--check",
+    ],
+};
 const CLIPPY: Step = Step {
     name: "clippy -D warnings",
     args: &[
@@ -89,7 +100,7 @@ const QEMU: Step = Step {
     args: &["xtask", "qemu"],
 };
 
-/// Run fmt, clippy, the workspace tests (nextest when installed), the doc tests, then
+/// Run fmt (workspace and `hil/m4`), clippy, the workspace tests (nextest when installed), the doc tests, then
 /// `cargo xtask qemu`. `Ok(true)` when every step passed; the closing lines say which failed.
 pub fn run(root: &Path) -> Result<bool> {
     let tests = if crate::tools::on_path("cargo-nextest", "cargo-nextest").is_ok() {
@@ -97,7 +108,7 @@ pub fn run(root: &Path) -> Result<bool> {
     } else {
         CARGO_TEST
     };
-    let steps = [FMT, CLIPPY, tests, DOC_TESTS, QEMU];
+    let steps = [FMT, FMT_M4, CLIPPY, tests, DOC_TESTS, QEMU];
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let mut failed = Vec::new();
     let mut counts = Counts::default();
