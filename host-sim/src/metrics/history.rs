@@ -1,7 +1,7 @@
 //! What every connected vehicle received over the last W ticks, kept per tick as bit sets, so
 //! "does ego v know agent a from V2X?" is a few lookups per window tick, read-only and parallel.
 
-use super::ids::IdMap;
+use super::ids::{IdIndex, IdMap};
 use super::TickInput;
 
 /// A fixed-size bit set.
@@ -30,7 +30,7 @@ pub(super) struct TickHistory {
     /// The tick (all its CPMs were generated in it).
     pub tick: u32,
     /// Connected vehicle id → its index this tick.
-    station_index: IdMap<u32, usize>,
+    station_index: IdIndex,
     /// Agent id → the indices of this tick's CPMs reporting it.
     reported_by: IdMap<u32, Vec<usize>>,
     /// Per station index: the CPMs (by index) delivered to it.
@@ -44,12 +44,7 @@ impl TickHistory {
     /// the tick are ignored.
     pub fn new(input: &TickInput<'_>) -> Self {
         let n = input.vehicles.len();
-        let station_index: IdMap<u32, usize> = input
-            .vehicles
-            .iter()
-            .enumerate()
-            .map(|(i, v)| (v.id, i))
-            .collect();
+        let station_index = IdIndex::new(input.vehicles.iter().map(|v| v.id));
         let mut reported_by: IdMap<u32, Vec<usize>> = IdMap::default();
         for (c, cpm) in input.cpms.iter().enumerate() {
             for &agent in &cpm.agents {
@@ -64,16 +59,16 @@ impl TickHistory {
         let mut heard = vec![Bits::with_len(n); n];
         let delivered = input.cpm_receptions.iter().filter(|r| r.delivered);
         for r in delivered {
-            if let Some(&rx) = station_index.get(&r.receiver) {
+            if let Some(rx) = station_index.get(r.receiver) {
                 cpm_delivered[rx].set(r.index);
-                if let Some(&tx) = station_index.get(&r.sender) {
+                if let Some(tx) = station_index.get(r.sender) {
                     heard[rx].set(tx);
                 }
             }
         }
         for r in input.bsm_receptions.iter().filter(|r| r.delivered) {
-            if let (Some(&rx), Some(&tx)) =
-                (station_index.get(&r.receiver), station_index.get(&r.sender))
+            if let (Some(rx), Some(tx)) =
+                (station_index.get(r.receiver), station_index.get(r.sender))
             {
                 heard[rx].set(tx);
             }
@@ -89,7 +84,7 @@ impl TickHistory {
 
     /// The index of station `id` in this tick, if it was a connected vehicle then.
     pub fn index_of(&self, id: u32) -> Option<usize> {
-        self.station_index.get(&id).copied()
+        self.station_index.get(id)
     }
 
     /// Whether the station at index `ego` received, this tick, a CPM reporting `agent`.

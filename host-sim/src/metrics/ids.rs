@@ -39,3 +39,45 @@ impl Hasher for IdHasher {
 pub type IdMap<K, V> = HashMap<K, V, BuildHasherDefault<IdHasher>>;
 /// A set of ids.
 pub type IdSet<K> = HashSet<K, BuildHasherDefault<IdHasher>>;
+
+/// Ids up to this bound are indexed by a dense table; larger ones by a hash map.
+const DENSE_LIMIT: u32 = 1 << 22;
+
+/// The position of each id in a list of ids (the tick's connected vehicles), for lookups by the
+/// tens of thousands per tick: a dense table when the ids are small (they are counters in every
+/// traffic source), a hash map otherwise.
+#[derive(Clone, Debug)]
+pub enum IdIndex {
+    /// `slots[id]` is the position, or `u32::MAX`.
+    Dense(Vec<u32>),
+    /// Id → position.
+    Sparse(IdMap<u32, usize>),
+}
+
+impl IdIndex {
+    /// Index `ids` by their position in the iteration.
+    pub fn new(ids: impl Iterator<Item = u32> + Clone) -> Self {
+        let max = ids.clone().max().unwrap_or(0);
+        if max < DENSE_LIMIT {
+            let mut slots = vec![u32::MAX; max as usize + 1];
+            for (i, id) in ids.enumerate() {
+                slots[id as usize] = i as u32;
+            }
+            IdIndex::Dense(slots)
+        } else {
+            IdIndex::Sparse(ids.enumerate().map(|(i, id)| (id, i)).collect())
+        }
+    }
+
+    /// The position of `id`, if listed.
+    #[inline]
+    pub fn get(&self, id: u32) -> Option<usize> {
+        match self {
+            IdIndex::Dense(slots) => match slots.get(id as usize) {
+                Some(&i) if i != u32::MAX => Some(i as usize),
+                _ => None,
+            },
+            IdIndex::Sparse(map) => map.get(&id).copied(),
+        }
+    }
+}

@@ -26,7 +26,7 @@ use rayon::prelude::*;
 
 use crate::channel::{Channel, MessageKind, Station, Transmission};
 use crate::config::RunConfig;
-use crate::metrics::ids::IdMap;
+use crate::metrics::ids::{IdIndex, IdMap};
 use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
 use crate::protocols::drl::{Drl, Model};
 use crate::protocols::etsi::Etsi;
@@ -314,11 +314,7 @@ impl<'a> Simulation<'a> {
         self.stages.channel += lap(&mut clock);
 
         // Deliveries: receptions for the metrics, inboxes for the next tick.
-        let index_of: IdMap<u32, usize> = connected
-            .iter()
-            .enumerate()
-            .map(|(i, a)| (a.id, i))
-            .collect();
+        let index_of = IdIndex::new(connected.iter().map(|a| a.id));
         for v in &mut self.vehicles {
             v.bsms.clear();
             v.cpms.clear();
@@ -356,9 +352,9 @@ impl<'a> Simulation<'a> {
             if !delivery.delivered || delivery.receiver == message.sender {
                 continue;
             }
-            let (Some(&rx), Some(&from)) = (
-                index_of.get(&delivery.receiver),
-                index_of.get(&message.sender),
+            let (Some(rx), Some(from)) = (
+                index_of.get(delivery.receiver),
+                index_of.get(message.sender),
             ) else {
                 continue;
             };
@@ -461,14 +457,22 @@ fn psi_level(obu: &ObuConfig, received_bits: u64) -> u8 {
 /// The ground-truth agents behind a CPM's objects: each object's track id is looked up among the
 /// sender's detections of this tick (street furniture left out).
 fn truth_of(cpm: &Cpm, detections: &[Detection]) -> Vec<u32> {
-    cpm.objects
-        .iter()
-        .filter_map(|o| detections.iter().find(|d| d.object.id == o.id))
-        .filter_map(|d| match d.truth {
-            Truth::Agent(id) => Some(id),
-            Truth::Obstacle(_) => None,
-        })
-        .collect()
+    let mut agents = Vec::with_capacity(cpm.objects.len());
+    // The objects are usually a subsequence of the detections (periodic, ETSI): scan on from the
+    // last match, and from the start only when the order differs (the firmware re-sorts).
+    let mut cursor = 0;
+    for o in &cpm.objects {
+        let found = (cursor..detections.len())
+            .chain(0..cursor)
+            .find(|&i| detections[i].object.id == o.id);
+        if let Some(i) = found {
+            cursor = i + 1;
+            if let Truth::Agent(id) = detections[i].truth {
+                agents.push(id);
+            }
+        }
+    }
+    agents
 }
 
 /// A finished run: its report and its per-tick rows.
