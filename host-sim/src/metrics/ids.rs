@@ -81,3 +81,32 @@ impl IdIndex {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dense_and_sparse_indices_agree() {
+        let small = [7u32, 3, 12];
+        let dense = IdIndex::new(small.iter().copied());
+        assert!(matches!(dense, IdIndex::Dense(_)));
+        assert_eq!(
+            (dense.get(7), dense.get(3), dense.get(12)),
+            (Some(0), Some(1), Some(2))
+        );
+        assert_eq!(
+            (dense.get(4), dense.get(13), dense.get(u32::MAX)),
+            (None, None, None)
+        );
+        let large = [7u32, DENSE_LIMIT + 5, 12];
+        let sparse = IdIndex::new(large.iter().copied());
+        assert!(matches!(sparse, IdIndex::Sparse(_)));
+        assert_eq!(
+            (sparse.get(7), sparse.get(DENSE_LIMIT + 5), sparse.get(12)),
+            (Some(0), Some(1), Some(2))
+        );
+        assert_eq!(sparse.get(3), None);
+        assert_eq!(IdIndex::new(std::iter::empty()).get(0), None);
+    }
+}
