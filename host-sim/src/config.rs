@@ -200,12 +200,8 @@ impl RunConfig {
         match self.traffic {
             TrafficKind::Builtin => {}
             TrafficKind::Sumo => {
+                // Without routes, random trips are generated for `vehicles` connected cars.
                 need("net", &self.net, "a SUMO .net.xml path with traffic = sumo")?;
-                need(
-                    "routes",
-                    &self.routes,
-                    "a SUMO .rou.xml path with traffic = sumo",
-                )?;
             }
             TrafficKind::Fcd => {
                 need("net", &self.net, "a SUMO .net.xml path with traffic = fcd")?;
