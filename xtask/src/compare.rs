@@ -155,6 +155,9 @@ mod tests {
         let text = "blob: 3\nstack high_water 2048 init 1024 replay 2048 capacity 4194296\n";
         assert_eq!(field(text, "stack ", "high_water").unwrap(), 2048);
         assert_eq!(field(text, "stack ", "replay").unwrap(), 2048);
+        let calibration =
+            "calibration: 200000 instructions in 40001 SysTick ticks, 5 instructions per tick";
+        assert_eq!(field(calibration, "calibration:", "ticks,").unwrap(), 5);
         assert!(field(text, "end ", "states").is_err());
         assert!(field(text, "stack ", "missing").is_err());
     }

@@ -70,6 +70,16 @@ pub fn run(root: &Path) -> Result<()> {
     print!("{}", run.stdout);
     eprint!("{}", run.stderr);
 
+    // SysTick runs at 25 MHz of virtual time and an instruction takes 2^shift ns.
+    let per_tick = compare::field(&run.stdout, "calibration:", "ticks,")?;
+    let expected = 40 >> qemu::ICOUNT_SHIFT;
+    if per_tick != expected {
+        bail!(
+            "the image calibrated {per_tick} instructions per SysTick tick, not the {expected} \
+             that -icount shift={} gives",
+            qemu::ICOUNT_SHIFT
+        );
+    }
     let image_records = compare::parse_records(&run.stdout, "image output")?;
     let host_records = compare::host_records(&assets.blob, &assets.script)?;
     let agreement = compare::compare(&image_records, &host_records)?;
