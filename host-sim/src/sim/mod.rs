@@ -73,8 +73,8 @@ pub enum SimError {
 pub enum ProtocolFactory<'a> {
     /// The paper's baseline.
     Periodic,
-    /// ETSI rules (with look-ahead when the flag is set).
-    Etsi(crate::protocols::etsi::EtsiConfig, bool),
+    /// ETSI rules (plain or look-ahead): a fresh, validated instance cloned per vehicle.
+    Etsi(Box<Etsi>),
     /// The firmware's DQN on a validated model.
     Drl(ObuConfig, Box<Model<'a>>),
 }
@@ -90,8 +90,8 @@ impl<'a> ProtocolFactory<'a> {
         Ok(match kind {
             ProtocolKind::Periodic => ProtocolFactory::Periodic,
             ProtocolKind::Etsi | ProtocolKind::EtsiLookahead => {
-                config.etsi.validate()?;
-                ProtocolFactory::Etsi(config.etsi, kind == ProtocolKind::EtsiLookahead)
+                let lookahead = kind == ProtocolKind::EtsiLookahead;
+                ProtocolFactory::Etsi(Box::new(Etsi::new(config.etsi, lookahead)?))
             }
             ProtocolKind::Drl => {
                 ProtocolFactory::Drl(obu, Box::new(model.ok_or(ProtocolError::MissingModel)?))
@@ -102,11 +102,7 @@ impl<'a> ProtocolFactory<'a> {
     fn make(&self) -> Box<dyn Protocol + 'a> {
         match self {
             ProtocolFactory::Periodic => Box::new(Periodic::new()),
-            ProtocolFactory::Etsi(config, lookahead) => match Etsi::new(*config, *lookahead) {
-                Ok(p) => Box::new(p),
-                // Validated in `new`; keep a working protocol rather than panic.
-                Err(_) => Box::new(Periodic::new()),
-            },
+            ProtocolFactory::Etsi(fresh) => Box::new(fresh.as_ref().clone()),
             ProtocolFactory::Drl(obu, model) => Box::new(Drl::new(*obu, **model)),
         }
     }
