@@ -89,6 +89,23 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     }
 }
 
+/// `⌊x⌋` as an integer, inline (the library `floorf` is an out-of-line call here); for |x| < 2⁶³.
+#[inline]
+pub fn floor_i64(x: f32) -> i64 {
+    let i = x as i64;
+    if (i as f32) > x {
+        i - 1
+    } else {
+        i
+    }
+}
+
+/// `⌈x⌉` as an integer, inline.
+#[inline]
+pub fn ceil_i64(x: f32) -> i64 {
+    -floor_i64(-x)
+}
+
 /// `angle` wrapped into `(-π, π]`.
 #[inline]
 pub fn wrap_angle(angle: f32) -> f32 {
@@ -175,6 +192,14 @@ mod tests {
                 let err = wrap_angle(fast_atan2(y, x) - y.atan2(x)).abs();
                 assert!(err < 2e-5, "angle {a}: error {err}");
             }
+        }
+    }
+
+    #[test]
+    fn integer_floor_and_ceil_match_the_library() {
+        for x in [-2.5f32, -2.0, -0.1, 0.0, 0.1, 1.0, 1.9, 511.999, -511.5] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+            assert_eq!(ceil_i64(x), x.ceil() as i64, "{x}");
         }
     }
 

@@ -11,8 +11,14 @@
 
 use core::f32::consts::{PI, TAU};
 
-use super::geometry::{fast_atan2, wrap_angle};
+use super::geometry::{ceil_i64, fast_atan2, floor_i64, wrap_angle};
 use super::occlusion::ANGULAR_BINS;
+
+/// Bins of the horizon: coarser than the occluder index (each spans 2 of its bins), since the
+/// horizon only has to be tight on whole building faces.
+pub const HORIZON_BINS: usize = 128;
+/// Occluder-index bins per horizon bin.
+const PER: usize = ANGULAR_BINS / HORIZON_BINS;
 use crate::world::Point;
 
 /// Angular shrink of an edge's sweep before deciding which bins it covers: covers the error of
@@ -26,13 +32,13 @@ const ABSOLUTE_PAD_M: f32 = 1e-2;
 const MIN_SIN_INCIDENCE: f32 = 0.1;
 
 /// Unit vectors of the bin boundaries `−π + k·2π/BINS`, `k = 0..=BINS`.
-fn boundary_directions() -> &'static [Point; ANGULAR_BINS + 1] {
+fn boundary_directions() -> &'static [Point; HORIZON_BINS + 1] {
     use std::sync::OnceLock;
-    static TABLE: OnceLock<[Point; ANGULAR_BINS + 1]> = OnceLock::new();
+    static TABLE: OnceLock<[Point; HORIZON_BINS + 1]> = OnceLock::new();
     TABLE.get_or_init(|| {
-        let mut t = [(0.0, 0.0); ANGULAR_BINS + 1];
+        let mut t = [(0.0, 0.0); HORIZON_BINS + 1];
         for (k, v) in t.iter_mut().enumerate() {
-            let a = -PI + k as f64 as f32 * (TAU / ANGULAR_BINS as f32);
+            let a = -PI + k as f64 as f32 * (TAU / HORIZON_BINS as f32);
             *v = (a.cos(), a.sin());
         }
         t
@@ -42,17 +48,17 @@ fn boundary_directions() -> &'static [Point; ANGULAR_BINS + 1] {
 /// Per-bin horizon distances of one sensor position, and how far the cameras reach per bin.
 pub(super) struct Horizon {
     /// Metres; `f32::INFINITY` where no building edge covers the bin.
-    pub distance: [f32; ANGULAR_BINS],
+    pub distance: [f32; HORIZON_BINS],
     /// Metres: the least of the horizon and the farthest camera range touching the bin; −1 where
     /// no camera looks. Nothing wholly beyond its bins' reach can be seen or hide anything seen.
-    pub reach: [f32; ANGULAR_BINS],
+    pub reach: [f32; HORIZON_BINS],
 }
 
 impl Default for Horizon {
     fn default() -> Self {
         Horizon {
-            distance: [f32::INFINITY; ANGULAR_BINS],
-            reach: [f32::INFINITY; ANGULAR_BINS],
+            distance: [f32::INFINITY; HORIZON_BINS],
+            reach: [f32::INFINITY; HORIZON_BINS],
         }
     }
 }
@@ -67,17 +73,17 @@ impl Horizon {
     /// `(centre direction, half-angle, range)`: a bin's camera range is the farthest range of
     /// the cameras whose view touches the bin (a bin of margin either side), −1 for none.
     pub fn set_reach(&mut self, cameras: impl Iterator<Item = (f32, f32, f32)>) {
-        let width = TAU / ANGULAR_BINS as f32;
+        let width = TAU / HORIZON_BINS as f32;
         self.reach.fill(-1.0);
         for (centre, half, range) in cameras {
             if half >= PI - width {
                 self.reach.iter_mut().for_each(|r| *r = r.max(range));
                 continue;
             }
-            let b0 = ((centre - half + PI) / width).floor() as i64 - 1;
-            let b1 = ((centre + half + PI) / width).floor() as i64 + 1;
+            let b0 = floor_i64((centre - half + PI) / width) - 1;
+            let b1 = floor_i64((centre + half + PI) / width) + 1;
             for b in b0..=b1 {
-                let r = &mut self.reach[b.rem_euclid(ANGULAR_BINS as i64) as usize];
+                let r = &mut self.reach[b.rem_euclid(HORIZON_BINS as i64) as usize];
                 *r = r.max(range);
             }
         }
@@ -130,17 +136,17 @@ impl Horizon {
             (alpha_a + sweep, alpha_a)
         };
         let (lo, hi) = (lo + SWEEP_SHRINK, hi - SWEEP_SHRINK);
-        let width = TAU / ANGULAR_BINS as f32;
+        let width = TAU / HORIZON_BINS as f32;
         // Bins k with [−π + k·w, −π + (k+1)·w] inside [lo, hi].
-        let k0 = ((lo + PI) / width).ceil() as i64;
-        let k1 = ((hi + PI) / width).floor() as i64 - 1;
+        let k0 = ceil_i64((lo + PI) / width);
+        let k1 = floor_i64((hi + PI) / width) - 1;
         if k1 < k0 {
             return;
         }
         let dirs = boundary_directions();
         // Ray u crosses the edge's line at t = cross(a, e) / cross(u, e).
         let crossing = |k: i64| {
-            let u = dirs[k.rem_euclid(ANGULAR_BINS as i64) as usize];
+            let u = dirs[k.rem_euclid(HORIZON_BINS as i64) as usize];
             let denom = u.0 * e.1 - u.1 * e.0;
             if denom.abs() < MIN_SIN_INCIDENCE * len {
                 return f32::INFINITY;
@@ -156,7 +162,7 @@ impl Horizon {
         for k in k0..=k1 {
             let r_next = crossing(k + 1);
             let bound = r_prev.max(r_next) * (1.0 + RELATIVE_PAD) + ABSOLUTE_PAD_M;
-            let bin = &mut self.distance[k.rem_euclid(ANGULAR_BINS as i64) as usize];
+            let bin = &mut self.distance[k.rem_euclid(HORIZON_BINS as i64) as usize];
             if bound < *bin {
                 *bin = bound;
             }
@@ -168,11 +174,28 @@ impl Horizon {
     /// metres (−1 if no camera looks there).
     pub fn reach_over(&self, extent: Option<(i64, i64)>) -> f32 {
         match extent {
-            Some((b0, b1)) => (b0..=b1)
-                .map(|b| self.reach[b.rem_euclid(ANGULAR_BINS as i64) as usize])
-                .fold(-1.0, f32::max),
-            None => self.reach.iter().copied().fold(-1.0, f32::max),
+            Some((b0, b1))
+                if (b1.div_euclid(PER as i64) - b0.div_euclid(PER as i64))
+                    < HORIZON_BINS as i64 =>
+            {
+                (b0.div_euclid(PER as i64)..=b1.div_euclid(PER as i64))
+                    .map(|b| self.reach[b.rem_euclid(HORIZON_BINS as i64) as usize])
+                    .fold(-1.0, f32::max)
+            }
+            _ => self.reach.iter().copied().fold(-1.0, f32::max),
         }
+    }
+
+    /// The horizon distance of occluder-index bin `bin` (see [`ANGULAR_BINS`]), metres.
+    #[inline]
+    pub fn distance_at(&self, bin: usize) -> f32 {
+        self.distance[bin / PER]
+    }
+
+    /// The reach of occluder-index bin `bin`, metres.
+    #[cfg(test)]
+    pub fn reach_at(&self, bin: usize) -> f32 {
+        self.reach[bin / PER]
     }
 }
 
@@ -184,19 +207,19 @@ mod tests {
     #[test]
     fn a_wall_ten_metres_east_sets_the_horizon_of_the_bins_it_covers() {
         // Wall x = 10, y −5..5: covers directions atan(5/10) = ±26.6°. A ray at angle θ meets it
-        // at 10 / cos θ; at 0° the bin's bound is 10 / cos(0.7°) · 1.001 + 0.01 ≈ 10.02 m.
+        // at 10 / cos θ; at 0° the bin's bound is 10 / cos(2.8°) · 1.001 + 0.01 ≈ 10.02 m.
         // Counter-clockwise: (10,−5) → (11,−5) → (11,5) → (10,5); the facing edge is x = 10.
         let mut h = Horizon::default();
         let wall = [(10.0, -5.0), (11.0, -5.0), (11.0, 5.0), (10.0, 5.0)];
         h.add_outline((0.0, 0.0), &wall, true, 100.0);
-        let d0 = h.distance[bin_of(0.001)];
-        assert!(d0 > 10.0 && d0 < 10.03, "{d0}");
-        // At 20°: 10 / cos 20° = 10.64 m, bound within the bin's 0.7° a little more.
-        let d20 = h.distance[bin_of(20f32.to_radians())];
-        assert!(d20 > 10.64 && d20 < 10.75, "{d20}");
+        let d0 = h.distance_at(bin_of(0.001));
+        assert!(d0 > 10.0 && d0 < 10.04, "{d0}");
+        // At 20° (bin 19.7°..22.5°): 10 / cos 20° = 10.64 m, the bound 10 / cos 22.5° = 10.82 m + pads.
+        let d20 = h.distance_at(bin_of(20f32.to_radians()));
+        assert!(d20 > 10.64 && d20 < 10.86, "{d20}");
         // Beyond the wall's sweep, and behind the sensor: no horizon.
-        assert_eq!(h.distance[bin_of(30f32.to_radians())], f32::INFINITY);
-        assert_eq!(h.distance[bin_of(PI - 0.01)], f32::INFINITY);
+        assert_eq!(h.distance_at(bin_of(30f32.to_radians())), f32::INFINITY);
+        assert_eq!(h.distance_at(bin_of(PI - 0.01)), f32::INFINITY);
     }
 
     #[test]
@@ -206,11 +229,11 @@ mod tests {
         let mut h = Horizon::default();
         let clockwise = [(10.0, -5.0), (10.0, 5.0), (11.0, 5.0), (11.0, -5.0)];
         h.add_outline((0.0, 0.0), &clockwise, true, 100.0);
-        let d0 = h.distance[bin_of(0.001)];
-        assert!(d0 > 11.0 && d0 < 11.03, "{d0}");
+        let d0 = h.distance_at(bin_of(0.001));
+        assert!(d0 > 11.0 && d0 < 11.04, "{d0}");
         h.clear();
         h.add_outline((0.0, 0.0), &clockwise, false, 100.0);
-        assert!(h.distance[bin_of(0.001)] < 10.03);
+        assert!(h.distance_at(bin_of(0.001)) < 10.04);
     }
 
     #[test]
@@ -228,10 +251,10 @@ mod tests {
         h.add_outline((0.0, 0.0), &wall, true, 100.0);
         // One camera seeing 50 m over directions 0..1 rad (centre 0.5, half-angle 0.5).
         h.set_reach([(0.5, 0.5, 50.0)].into_iter());
-        assert!(h.reach[bin_of(0.001)] < 10.03);
-        assert_eq!(h.reach[bin_of(0.9)], 50.0);
-        assert_eq!(h.reach[bin_of(-0.1)], -1.0);
-        assert_eq!(h.reach[bin_of(1.1)], -1.0);
-        assert_eq!(h.reach_over(Some((0, 3))), -1.0);
+        assert!(h.reach_at(bin_of(0.001)) < 10.04);
+        assert_eq!(h.reach_at(bin_of(0.9)), 50.0);
+        assert_eq!(h.reach_at(bin_of(-0.1)), -1.0);
+        assert_eq!(h.reach_at(bin_of(1.1)), -1.0);
+        assert_eq!(h.reach_over(Some((0, 3 * PER as i64))), -1.0);
     }
 }

@@ -6,7 +6,7 @@
 //! do not block. Visible share = visible corners / corners of the outline (4 for road users).
 //!
 //! The fast path never tests a ray against everything: per observer, every outline near enough to
-//! matter goes into an *angular index* — 512 bins of the full circle, each listing the outlines
+//! matter goes into an *angular index* — 256 bins of the full circle, each listing the outlines
 //! whose angular extent (seen from the sensor, padded) overlaps it, nearest first. A ray is tested
 //! exactly only against the outlines of its own bin, and the scan stops at the first outline
 //! farther than the corner. Since the extent bounds are conservative, the result is the same as
@@ -15,12 +15,12 @@
 
 use core::f32::consts::{PI, TAU};
 
-use super::geometry::{fast_atan2, segment_hits_outline, wrap_angle};
+use super::geometry::{fast_atan2, floor_i64, segment_hits_outline, wrap_angle};
 use super::horizon::Horizon;
 use crate::world::Point;
 
-/// Angular bins of the full circle in the per-observer index (0.7° each).
-pub const ANGULAR_BINS: usize = 512;
+/// Angular bins of the full circle in the per-observer index (1.4° each).
+pub const ANGULAR_BINS: usize = 256;
 
 /// Angular padding of every extent, radians: covers the 2e-5 rad error of [`fast_atan2`] on both
 /// the extent and the ray, and float rounding, with a wide margin.
@@ -152,10 +152,7 @@ pub(super) fn bin_of(angle: f32) -> usize {
 pub(super) fn bin_range(extent: Option<(f32, f32)>) -> Option<(i64, i64)> {
     let scale = ANGULAR_BINS as f32 / TAU;
     extent.and_then(|(lo, hi)| {
-        let (b0, b1) = (
-            ((lo + PI) * scale).floor() as i64,
-            ((hi + PI) * scale).floor() as i64,
-        );
+        let (b0, b1) = (floor_i64((lo + PI) * scale), floor_i64((hi + PI) * scale));
         (b1 - b0 + 1 < ANGULAR_BINS as i64).then_some((b0, b1))
     })
 }
@@ -221,7 +218,7 @@ impl AngularIndex {
         outline: impl Fn(ShapeId) -> &'a [Point],
     ) -> bool {
         let b = bin_of(angle);
-        if distance > self.horizon.distance[b] {
+        if distance > self.horizon.distance_at(b) {
             return true; // behind a building edge that covers the whole bin
         }
         let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);

@@ -11,7 +11,8 @@ use super::grid::UniformGrid;
 use core::f32::consts::{PI, TAU};
 
 use super::occlusion::{
-    angular_extent, bin_range, min_distance, AngularIndex, Occluder, ShapeId, OBSTACLE_BIT,
+    angular_extent, bin_range, circle_extent, min_distance, AngularIndex, Occluder, ShapeId,
+    OBSTACLE_BIT,
 };
 use super::{Truth, Visibility, FURNITURE};
 use crate::world::{Agent, Map, Point};
@@ -140,6 +141,8 @@ fn agent_corners(agent: &Agent) -> [Point; 4] {
 pub struct SensingWorld {
     statics: Vec<StaticShape>,
     static_grid: UniformGrid,
+    /// The buildings only (for the horizon); item `i` is `statics[i]`, furniture left out.
+    building_grid: UniformGrid,
     agents: Vec<Agent>,
     agent_shapes: Vec<Shape>,
     agent_by_id: HashMap<u32, usize>,
@@ -153,8 +156,7 @@ pub(super) struct Scratch {
     near_agents: Vec<u32>,
     near_statics: Vec<u32>,
     candidates: Vec<u32>,
-    stamps: Vec<u32>,
-    generation: u32,
+    stamps: Stamps,
     items: Vec<(Occluder, Option<(i64, i64)>)>,
     targets: Vec<ShapeId>,
     cameras: Vec<WorldCamera>,
@@ -167,6 +169,34 @@ pub(super) struct WorldCamera {
     centre: f32,
     half: f32,
     range: f32,
+}
+
+/// Marks for taking each static once per pass, without clearing between passes.
+#[derive(Default)]
+struct Stamps {
+    marks: Vec<u32>,
+    generation: u32,
+}
+
+impl Stamps {
+    /// Starts a pass over `n` statics: nothing is marked.
+    fn next_pass(&mut self, n: usize) {
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 || self.marks.len() != n {
+            self.marks.clear();
+            self.marks.resize(n, 0);
+            self.generation = 1;
+        }
+    }
+
+    /// Marks `i`; true the first time in this pass.
+    #[inline]
+    fn first(&mut self, i: u32) -> bool {
+        let mark = &mut self.marks[i as usize];
+        let first = *mark != self.generation;
+        *mark = self.generation;
+        first
+    }
 }
 
 /// One observer's sensor position and cameras, in the world frame.
@@ -239,8 +269,16 @@ impl SensingWorld {
             .map(|o| StaticShape::new(o.outline.clone(), o.class == Some(FURNITURE)))
             .collect();
         let boxes: Vec<(Point, Point)> = statics.iter().map(|s| s.shape.bounding_box()).collect();
+        // Furniture gets a non-finite box in the building grid, which leaves it out.
+        let nowhere = ((f32::NAN, f32::NAN), (f32::NAN, f32::NAN));
+        let building_boxes: Vec<(Point, Point)> = statics
+            .iter()
+            .zip(&boxes)
+            .map(|(s, b)| if s.detectable { nowhere } else { *b })
+            .collect();
         SensingWorld {
             static_grid: UniformGrid::from_boxes(GRID_CELL_M, &boxes),
+            building_grid: UniformGrid::from_boxes(GRID_CELL_M, &building_boxes),
             statics,
             agents: Vec::new(),
             agent_shapes: Vec::new(),
@@ -335,43 +373,15 @@ impl SensingWorld {
         let sensor = view.sensor;
         let range = view.max_range;
         let ego_index = self.agent_by_id.get(&ego.id).copied();
-        // Statics near enough, each once (a generation stamp instead of sort + dedup).
-        s.generation = s.generation.wrapping_add(1);
-        if s.generation == 0 || s.stamps.len() != self.statics.len() {
-            s.stamps.clear();
-            s.stamps.resize(self.statics.len(), 0);
-            s.generation = 1;
-        }
-        s.candidates.clear();
-        self.static_grid
-            .query_radius(sensor, range, &mut s.candidates);
-        s.near_statics.clear();
-        for &i in &s.candidates {
-            let stamp = &mut s.stamps[i as usize];
-            if *stamp != s.generation
-                && view.may_see(
-                    self.statics[i as usize].shape.centre,
-                    self.statics[i as usize].shape.radius,
-                )
-            {
-                *stamp = s.generation;
-                s.near_statics.push(i);
-            }
-        }
-        s.near_agents.clear();
-        self.agent_grid
-            .query_radius(sensor, range + self.max_agent_radius, &mut s.near_agents);
-        s.near_agents.retain(|&i| {
-            let shape = &self.agent_shapes[i as usize];
-            Some(i as usize) != ego_index && view.may_see(shape.centre, shape.radius)
-        });
-
-        // The building horizon first, then how far the cameras reach per bin: everything wholly
-        // beyond the reach of its bins is skipped.
+        // The building horizon first, then how far the cameras reach per bin.
         s.index.horizon.clear();
-        for &i in &s.near_statics {
+        s.candidates.clear();
+        self.building_grid
+            .query_radius(sensor, range, &mut s.candidates);
+        s.stamps.next_pass(self.statics.len());
+        for &i in &s.candidates {
             let st = &self.statics[i as usize];
-            if !st.detectable {
+            if view.may_see(st.shape.centre, st.shape.radius) && s.stamps.first(i) {
                 let outline = &st.shape.outline;
                 s.index
                     .horizon
@@ -380,6 +390,45 @@ impl SensingWorld {
         }
         let cameras = view.cameras.iter().map(|c| (c.centre, c.half, c.range));
         s.index.horizon.set_reach(cameras);
+
+        // Candidates, a grid cell at a time: a cell wholly beyond the reach of its bins (behind
+        // buildings, out of view, out of range) holds nothing that can be seen or hide anything
+        // seen. Statics (listed in every cell they overlap) are taken once.
+        let horizon = &s.index.horizon;
+        let cell_survives = |lo: Point, hi: Point, pad: f32| {
+            let centre = ((lo.0 + hi.0) * 0.5, (lo.1 + hi.1) * 0.5);
+            let radius = 0.5 * ((hi.0 - lo.0).powi(2) + (hi.1 - lo.1).powi(2)).sqrt() + pad;
+            let (dx, dy) = (centre.0 - sensor.0, centre.1 - sensor.1);
+            let dmin = (dx * dx + dy * dy).sqrt() - radius;
+            dmin <= range
+                && view.may_see(centre, radius)
+                && dmin <= horizon.reach_over(bin_range(circle_extent(sensor, centre, radius)))
+        };
+        s.stamps.next_pass(self.statics.len());
+        let (near_statics, stamps) = (&mut s.near_statics, &mut s.stamps);
+        near_statics.clear();
+        let (qmin, qmax) = (
+            (sensor.0 - range, sensor.1 - range),
+            (sensor.0 + range, sensor.1 + range),
+        );
+        self.static_grid.for_each_cell(qmin, qmax, |lo, hi, items| {
+            if cell_survives(lo, hi, 0.01) {
+                near_statics.extend(items.iter().filter(|&&i| stamps.first(i)));
+            }
+        });
+        s.near_agents.clear();
+        let pad = self.max_agent_radius + 0.01;
+        let query = range + self.max_agent_radius;
+        let (qmin, qmax) = (
+            (sensor.0 - query, sensor.1 - query),
+            (sensor.0 + query, sensor.1 + query),
+        );
+        let near_agents = &mut s.near_agents;
+        self.agent_grid.for_each_cell(qmin, qmax, |lo, hi, items| {
+            if cell_survives(lo, hi, pad) {
+                near_agents.extend(items.iter().filter(|&&i| Some(i as usize) != ego_index));
+            }
+        });
 
         // Occluders (and target candidates): everything near enough to cut a ray of length
         // <= range and not wholly beyond the horizon.
