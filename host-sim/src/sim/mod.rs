@@ -11,10 +11,14 @@
 //!
 //! A vehicle that leaves the traffic drops out: its protocol memory, inbox and knowledge go.
 
+mod factory;
 mod output;
+mod run;
 mod scenario;
 
+pub use factory::ProtocolFactory;
 pub use output::{write_outputs, OutputError, RunReport};
+pub use run::{run, run_in_world, RunResult};
 pub use scenario::{build_world, World};
 
 use std::time::{Duration, Instant};
@@ -28,10 +32,7 @@ use crate::channel::{Channel, MessageKind, Station, Transmission};
 use crate::config::RunConfig;
 use crate::metrics::ids::{IdIndex, IdMap};
 use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
-use crate::protocols::drl::{Drl, Model};
-use crate::protocols::etsi::Etsi;
-use crate::protocols::periodic::Periodic;
-use crate::protocols::{ObuView, Protocol, ProtocolError, ProtocolKind};
+use crate::protocols::{ObuView, Protocol, ProtocolError};
 use crate::sensors::{sensing_rng, CameraConfig, Detection, SensingWorld, Truth};
 use crate::world::{Agent, AgentKind, Map, TrafficError, TrafficSource};
 
@@ -66,46 +67,6 @@ pub enum SimError {
     /// The channel refused its configuration.
     #[error("{0}")]
     Channel(String),
-}
-
-/// Builds one vehicle's protocol instance.
-#[derive(Clone)]
-pub enum ProtocolFactory<'a> {
-    /// The paper's baseline.
-    Periodic,
-    /// ETSI rules (plain or look-ahead): a fresh, validated instance cloned per vehicle.
-    Etsi(Box<Etsi>),
-    /// The firmware's DQN on a validated model.
-    Drl(ObuConfig, Box<Model<'a>>),
-}
-
-impl<'a> ProtocolFactory<'a> {
-    /// The factory for `kind`; `model` is needed for [`ProtocolKind::Drl`] only.
-    pub fn new(
-        kind: ProtocolKind,
-        config: &RunConfig,
-        obu: ObuConfig,
-        model: Option<Model<'a>>,
-    ) -> Result<Self, ProtocolError> {
-        Ok(match kind {
-            ProtocolKind::Periodic => ProtocolFactory::Periodic,
-            ProtocolKind::Etsi | ProtocolKind::EtsiLookahead => {
-                let lookahead = kind == ProtocolKind::EtsiLookahead;
-                ProtocolFactory::Etsi(Box::new(Etsi::new(config.etsi, lookahead)?))
-            }
-            ProtocolKind::Drl => {
-                ProtocolFactory::Drl(obu, Box::new(model.ok_or(ProtocolError::MissingModel)?))
-            }
-        })
-    }
-
-    fn make(&self) -> Box<dyn Protocol + 'a> {
-        match self {
-            ProtocolFactory::Periodic => Box::new(Periodic::new()),
-            ProtocolFactory::Etsi(fresh) => Box::new(fresh.as_ref().clone()),
-            ProtocolFactory::Drl(obu, model) => Box::new(Drl::new(*obu, **model)),
-        }
-    }
 }
 
 /// One connected vehicle's state between ticks.
@@ -469,76 +430,6 @@ fn truth_of(cpm: &Cpm, detections: &[Detection]) -> Vec<u32> {
         }
     }
     agents
-}
-
-/// A finished run: its report and its per-tick rows.
-#[derive(Clone, Debug)]
-pub struct RunResult {
-    /// `metrics.json`'s content.
-    pub report: RunReport,
-    /// `ticks.csv`'s rows.
-    pub rows: Vec<TickRow>,
-    /// Wall time per stage.
-    pub stages: StageTimes,
-}
-
-/// Run `config` (validated here) on the world it names; `progress(done, total)` is called after
-/// every tick.
-pub fn run(config: &RunConfig, progress: &mut dyn FnMut(u32, u32)) -> Result<RunResult, SimError> {
-    config.validate()?;
-    let world = build_world(config)?;
-    run_in_world(config, &world.map, world.traffic, progress)
-}
-
-/// Run `config` on a given map and traffic source (the CLI's worlds, or a test's stand-ins).
-pub fn run_in_world(
-    config: &RunConfig,
-    map: &Map,
-    traffic: Box<dyn TrafficSource + '_>,
-    progress: &mut dyn FnMut(u32, u32),
-) -> Result<RunResult, SimError> {
-    let started = std::time::Instant::now();
-    let blob = match (config.protocol, &config.model) {
-        (ProtocolKind::Drl, Some(path)) => Some(crate::protocols::drl::read_blob(path)?),
-        (ProtocolKind::Drl, None) => return Err(ProtocolError::MissingModel.into()),
-        _ => None,
-    };
-    let model = match (&blob, &config.model) {
-        (Some(bytes), Some(path)) => Some(Model::from_blob(bytes, &path.display().to_string())?),
-        _ => None,
-    };
-    let obu = obu_config(config);
-    let factory = ProtocolFactory::new(config.protocol, config, obu, model)?;
-    let mut sim = Simulation::new(map, traffic, config, factory)?;
-    let total = config.ticks();
-    let mut rows = Vec::with_capacity(total as usize);
-    let mut ended_early = false;
-    for done in 0..total {
-        match sim.step()? {
-            Some(row) => rows.push(row),
-            None => {
-                ended_early = true;
-                break;
-            }
-        }
-        progress(done + 1, total);
-    }
-    let report = RunReport {
-        map: map.name.clone(),
-        protocol: config.protocol.name().into(),
-        traffic: sim.traffic_description(),
-        seed: config.seed,
-        vehicles: config.vehicles,
-        sim_seconds: output::round6(f64::from(sim.ticks_done()) * 0.1),
-        ended_early,
-        metrics: sim.metrics().summary(),
-        wall_seconds: output::round6(started.elapsed().as_secs_f64()),
-    };
-    Ok(RunResult {
-        report,
-        rows,
-        stages: sim.stage_times(),
-    })
 }
 
 #[cfg(test)]
