@@ -2,12 +2,14 @@
 //!
 //! - `cargo xtask qemu`: the firmware on an emulated Cortex-M4F, checked bit for bit against the
 //!   host build on the same inputs, with its footprint held against `hil/m4/budget.toml`;
-//! - `cargo xtask test`: the README's test command (fmt, clippy, tests, doc tests, then `qemu`).
+//! - `cargo xtask test`: the README's test command (fmt, clippy, tests, doc tests, then `qemu`);
+//! - `cargo xtask evaluate`: the main job, the paper's evaluation grid on the simulator.
 
 mod assets;
 mod budget;
 mod compare;
 mod elf_size;
+mod evaluate;
 mod image;
 mod qemu;
 mod qemu_cmd;
@@ -20,7 +22,9 @@ use std::process::ExitCode;
 
 const USAGE: &str = "usage: cargo xtask <command>\n\n\
   qemu   build the Cortex-M4F image, run it on QEMU mps2-an386, compare it with the host build\n\
-  test   fmt --check, clippy -D warnings, workspace tests, doc tests, then qemu";
+  test   fmt --check, clippy -D warnings, workspace tests, doc tests, then qemu\n\
+  evaluate [--quick] [--out DIR] [--model BLOB]\n\
+         the paper's evaluation grid on town02 (every protocol × 50–200 vehicles), plots, summary";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -32,6 +36,7 @@ fn main() -> ExitCode {
             Ok(false) => return ExitCode::FAILURE,
             other => other.map(|_| ()),
         },
+        Some("evaluate") => evaluate::run(&root, &args[1..]),
         Some("help" | "-h" | "--help") => {
             println!("{USAGE}");
             return ExitCode::SUCCESS;

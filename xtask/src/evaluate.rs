@@ -1,0 +1,254 @@
+//! `cargo xtask evaluate` — the main job: the paper's evaluation grid on the simulator.
+//!
+//! Builds `civs` in release, runs `civs simulate` for every protocol and density of the paper's
+//! test setting (Map 2 = `town02`, {50, 100, 150, 200} connected vehicles, 160 s, seed 1), charts
+//! each density with `civs plot`, and writes `summary.csv`, `summary.json` and `SUMMARY.md` (with
+//! the machine it ran on) into the output directory (default `runs/evaluate`).
+//!
+//! The `drl` protocol joins the grid once a trained model blob exists (`--model FILE`); a blob of
+//! random weights is never used for results, so without `--model` the grid has the paper's
+//! baseline and the two ETSI variants only.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{bail, Context, Result};
+
+/// What to run.
+struct Plan {
+    out: PathBuf,
+    densities: Vec<u32>,
+    duration_s: u32,
+    seed: u64,
+    model: Option<PathBuf>,
+}
+
+const USAGE: &str =
+    "usage: cargo xtask evaluate [--out DIR] [--quick] [--seed N] [--model BLOB]\n\n\
+  Runs civs simulate on town02 for every protocol (periodic, etsi, etsi-lookahead, and drl when\n\
+  --model is given) at 50, 100, 150 and 200 connected vehicles for 160 s, then writes plots and\n\
+  summary.csv / summary.json / SUMMARY.md into DIR (default runs/evaluate).\n\
+  --quick   50 and 100 vehicles for 20 s: a smoke run of the whole pipeline in about a minute";
+
+fn parse(root: &Path, args: &[String]) -> Result<Plan> {
+    let mut plan = Plan {
+        out: root.join("runs/evaluate"),
+        densities: vec![50, 100, 150, 200],
+        duration_s: 160,
+        seed: 1,
+        model: None,
+    };
+    let mut it = args.iter();
+    while let Some(arg) = it.next() {
+        let mut value = |name: &str| {
+            it.next()
+                .cloned()
+                .with_context(|| format!("{name} needs a value\n\n{USAGE}"))
+        };
+        match arg.as_str() {
+            "--out" => plan.out = PathBuf::from(value("--out")?),
+            "--seed" => {
+                let v = value("--seed")?;
+                plan.seed = v
+                    .parse()
+                    .with_context(|| format!("--seed {v}: not an unsigned integer"))?;
+            }
+            "--model" => plan.model = Some(PathBuf::from(value("--model")?)),
+            "--quick" => {
+                plan.densities = vec![50, 100];
+                plan.duration_s = 20;
+            }
+            "-h" | "--help" => {
+                println!("{USAGE}");
+                std::process::exit(0);
+            }
+            other => bail!("unknown argument {other:?}\n\n{USAGE}"),
+        }
+    }
+    Ok(plan)
+}
+
+/// Run the evaluation.
+pub fn run(root: &Path, args: &[String]) -> Result<()> {
+    let plan = parse(root, args)?;
+    if let Some(model) = &plan.model {
+        if !model.is_file() {
+            bail!("--model {}: no such file", model.display());
+        }
+    }
+    eprintln!("evaluate: building civs (release)");
+    let status = Command::new(env!("CARGO"))
+        .current_dir(root)
+        .args([
+            "build",
+            "--release",
+            "--quiet",
+            "-p",
+            "civs-sim",
+            "--bin",
+            "civs",
+        ])
+        .status()
+        .context("running cargo build")?;
+    if !status.success() {
+        bail!("cargo build --release -p civs-sim failed");
+    }
+    let civs = root.join("target/release/civs");
+    std::fs::create_dir_all(&plan.out)
+        .with_context(|| format!("creating {}", plan.out.display()))?;
+
+    let mut protocols = vec!["periodic", "etsi", "etsi-lookahead"];
+    if plan.model.is_some() {
+        protocols.push("drl");
+    }
+    let mut rows = Vec::new();
+    for &n in &plan.densities {
+        let mut dirs = Vec::new();
+        for &protocol in &protocols {
+            let dir = plan.out.join(format!("{protocol}-{n}"));
+            eprintln!(
+                "evaluate: town02, {n} vehicles, {protocol}, {} s",
+                plan.duration_s
+            );
+            let mut cmd = Command::new(&civs);
+            cmd.args(["simulate", "--map", "town02", "--protocol", protocol])
+                .args(["--vehicles", &n.to_string()])
+                .args(["--duration", &plan.duration_s.to_string()])
+                .args(["--seed", &plan.seed.to_string()])
+                .arg("--out")
+                .arg(&dir);
+            if protocol == "drl" {
+                if let Some(model) = &plan.model {
+                    cmd.arg("--model").arg(model);
+                }
+            }
+            let status = cmd.status().context("running civs simulate")?;
+            if !status.success() {
+                bail!("civs simulate failed for {protocol} at {n} vehicles ({status})");
+            }
+            rows.push(Row::read(&dir, protocol, n)?);
+            dirs.push(dir);
+        }
+        let chart = plan.out.join(format!("town02-{n}.svg"));
+        let status = Command::new(&civs)
+            .arg("plot")
+            .arg("--out")
+            .arg(&chart)
+            .args(&dirs)
+            .status()
+            .context("running civs plot")?;
+        if !status.success() {
+            bail!("civs plot failed for {}", chart.display());
+        }
+    }
+    write_summary(&plan, &rows)?;
+    eprintln!("evaluate: wrote {}", plan.out.join("SUMMARY.md").display());
+    Ok(())
+}
+
+/// The headline metrics of one run.
+struct Row {
+    protocol: String,
+    vehicles: u32,
+    values: Vec<(&'static str, f64)>,
+}
+
+const KEYS: [&str; 8] = [
+    "detection_ratio",
+    "packet_reception_ratio",
+    "objects_per_vehicle_per_s",
+    "cpms_per_vehicle_per_s",
+    "mean_cpm_bytes",
+    "channel_load",
+    "ear",
+    "wall_seconds",
+];
+
+impl Row {
+    fn read(dir: &Path, protocol: &str, vehicles: u32) -> Result<Row> {
+        let path = dir.join("metrics.json");
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let json: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        let mut values = Vec::new();
+        for key in KEYS {
+            let v = json
+                .get(key)
+                .and_then(serde_json::Value::as_f64)
+                .with_context(|| format!("{}: no number at key {key}", path.display()))?;
+            values.push((key, v));
+        }
+        Ok(Row {
+            protocol: protocol.to_string(),
+            vehicles,
+            values,
+        })
+    }
+}
+
+/// CPU model and core count, from /proc/cpuinfo.
+fn machine() -> String {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = info
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("model name")
+                .map(|r| r.trim_start_matches([' ', '\t', ':']))
+        })
+        .unwrap_or("unknown CPU")
+        .to_string();
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    format!("{model}, {cores} cores")
+}
+
+fn write_summary(plan: &Plan, rows: &[Row]) -> Result<()> {
+    let mut csv = String::from("protocol,vehicles");
+    for key in KEYS {
+        let _ = write!(csv, ",{key}");
+    }
+    csv.push('\n');
+    let mut md = format!(
+        "# Evaluation on town02 (the paper's Map 2)\n\n{} s per run, seed {}, measured on {}.\n\
+         Regenerate with `cargo xtask evaluate`.\n\n| protocol | vehicles |",
+        plan.duration_s,
+        plan.seed,
+        machine()
+    );
+    for key in KEYS {
+        let _ = write!(md, " {key} |");
+    }
+    md.push_str("\n|---|---|");
+    md.push_str(&"---|".repeat(KEYS.len()));
+    md.push('\n');
+    let mut json = Vec::new();
+    for row in rows {
+        let _ = write!(csv, "{},{}", row.protocol, row.vehicles);
+        let _ = write!(md, "| {} | {} |", row.protocol, row.vehicles);
+        let mut obj = serde_json::Map::new();
+        obj.insert("protocol".into(), row.protocol.clone().into());
+        obj.insert("vehicles".into(), row.vehicles.into());
+        for (key, v) in &row.values {
+            let _ = write!(csv, ",{v}");
+            let _ = write!(md, " {v:.3} |");
+            obj.insert((*key).into(), (*v).into());
+        }
+        csv.push('\n');
+        md.push('\n');
+        json.push(serde_json::Value::Object(obj));
+    }
+    md.push_str("\nCharts: ");
+    for n in &plan.densities {
+        let _ = write!(md, "[{n} vehicles](town02-{n}.svg) ");
+    }
+    md.push('\n');
+    let write = |name: &str, text: &str| {
+        let path = plan.out.join(name);
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+    };
+    write("summary.csv", &csv)?;
+    write("summary.json", &serde_json::to_string_pretty(&json)?)?;
+    write("SUMMARY.md", &md)?;
+    Ok(())
+}
