@@ -38,8 +38,8 @@ pub enum Command {
 /// The keys of a run, each overriding the `--config` file (and the file the defaults).
 #[derive(Debug, Clone, Default, Args)]
 pub struct RunArgs {
-    /// TOML file with any of the keys below and the sections [traffic_model], [sensors],
-    /// [channel], [etsi], [metrics] (a run's DIR/config.toml is one). Flags override it.
+    /// TOML file with any of the keys below and the sections traffic_model, sensors, channel,
+    /// etsi and metrics (a run's DIR/config.toml is one, with every key). Flags override it.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Built-in map: town01 (≈394 m × 329 m, 20 junctions) or town02 (≈197 m × 197 m, 16
