@@ -25,10 +25,14 @@
 //! - **Channel load**: the channel model's λ·s/(γ·τ) of the tick (as the channel reports it),
 //!   averaged over ticks with at least one connected vehicle.
 //! - **ψ distribution**: the share of vehicle-ticks at each network-load level 1–5, ψ computed by
-//!   the firmware's congestion function from what each vehicle received.
+//!   the firmware's congestion function from the bits each vehicle received in the previous tick
+//!   (what its OBU sees when it decides).
 //! - **Age of information** of objects known from CPMs: for every road user within 75 m that the
 //!   ego knows from a CPM received within the window, the age (t − generation tick of the newest
 //!   CPM reporting it) × 100 ms; mean, median and 95th percentile over all such samples.
+//!
+//! Timing: a message sent in tick t is delivered within that 100 ms tick, so it counts for the
+//! receiver's knowledge from tick t on (age 0); the protocols see it when they decide in t + 1.
 
 mod history;
 pub mod ids;
