@@ -28,7 +28,7 @@ use civs_firmware::congestion;
 use civs_firmware::messages::{Bsm, Cpm};
 use rayon::prelude::*;
 
-use crate::channel::{Channel, MessageKind, Station, Transmission};
+use crate::channel::{Channel, Delivery, MessageKind, Station, Transmission};
 use crate::config::RunConfig;
 use crate::metrics::ids::{IdIndex, IdMap};
 use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
@@ -127,6 +127,14 @@ struct Decided {
     psi: u8,
 }
 
+/// This tick's messages: what goes on the channel, and the CPMs as the metrics count them.
+struct Outgoing {
+    tx: Vec<Transmission>,
+    /// Per transmission: the index of its CPM in `cpms` (`None` for BSMs).
+    tx_cpm: Vec<Option<usize>>,
+    cpms: Vec<SentCpm>,
+}
+
 impl<'a> Simulation<'a> {
     /// A simulation of `traffic` on `map` with the run's sensing, channel and metric settings.
     pub fn new(
@@ -184,28 +192,89 @@ impl<'a> Simulation<'a> {
             Err(source) => return Err(SimError::Traffic { tick: t, source }),
         };
         self.stages.traffic += lap(&mut clock);
+
         self.sensing.update(&agents);
         let connected: Vec<&Agent> = agents
             .iter()
             .filter(|a| a.kind == AgentKind::ConnectedCar)
             .collect();
         self.align_vehicles(&connected);
+        let sensed = self.sense_all(t, &connected);
+        self.stages.sensing += lap(&mut clock);
 
-        let (sensing, cameras, obu, seed) = (&self.sensing, &self.cameras, &self.obu, self.seed);
-        let sensed: Vec<Vec<Detection>> = connected
+        let decided = self.decide_all(t, &connected, sensed);
+        self.stages.protocols += lap(&mut clock);
+
+        let outgoing = self.transmissions(&connected, &decided);
+        let stations: Vec<Station> = connected
+            .iter()
+            .map(|a| Station {
+                id: a.id,
+                position: (a.pose.x, a.pose.y),
+            })
+            .collect();
+        let outcome = self.channel.tick(t, &outgoing.tx, &stations);
+        self.stages.channel += lap(&mut clock);
+
+        let (cpm_receptions, bsm_receptions) =
+            self.deliver(t, &connected, &decided, &outgoing, &outcome.deliveries);
+        let vehicle_ticks: Vec<VehicleTick> = connected
+            .iter()
+            .zip(&decided)
+            .map(|(ego, d)| VehicleTick {
+                id: ego.id,
+                detected: d
+                    .detections
+                    .iter()
+                    .filter_map(|det| match det.truth {
+                        Truth::Agent(id) => Some(id),
+                        Truth::Obstacle(_) => None,
+                    })
+                    .collect(),
+                psi: d.psi,
+            })
+            .collect();
+        let row = self.metrics.record_tick(&TickInput {
+            tick: t,
+            agents: &agents,
+            vehicles: &vehicle_ticks,
+            cpms: &outgoing.cpms,
+            cpm_receptions: &cpm_receptions,
+            bsm_receptions: &bsm_receptions,
+            channel_load: outcome.mean_load,
+        });
+        self.reception_buffers = (cpm_receptions, bsm_receptions);
+        self.stages.metrics += lap(&mut clock);
+        self.tick += 1;
+        Ok(Some(row))
+    }
+
+    /// Every connected vehicle's detections, nearest first, at most what a CPM can carry. In
+    /// parallel; each vehicle's draws come from its own (seed, tick, vehicle) stream.
+    fn sense_all(&self, t: u32, connected: &[&Agent]) -> Vec<Vec<Detection>> {
+        let (sensing, cameras, seed) = (&self.sensing, &self.cameras, self.seed);
+        connected
             .par_iter()
             .map(|ego| {
                 let mut rng = sensing_rng(seed, t, ego.id);
                 let mut detections = sensing.sense(ego, cameras, &mut rng);
-                // Nearest first, at most what a CPM can carry (stable: equal distances keep order).
+                // Stable: equal distances keep the sensor's order.
                 detections.sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m));
                 detections.truncate(MAX_OBJECTS);
                 detections
             })
-            .collect();
-        self.stages.sensing += lap(&mut clock);
-        let decided: Vec<Decided> = self
-            .vehicles
+            .collect()
+    }
+
+    /// Every connected vehicle's protocol decision on what its OBU knows, in parallel.
+    fn decide_all(
+        &mut self,
+        t: u32,
+        connected: &[&Agent],
+        sensed: Vec<Vec<Detection>>,
+    ) -> Vec<Decided> {
+        let obu = &self.obu;
+        self.vehicles
             .par_iter_mut()
             .zip(connected.par_iter())
             .zip(sensed)
@@ -226,33 +295,36 @@ impl<'a> Simulation<'a> {
                     psi,
                 }
             })
-            .collect();
-        self.stages.protocols += lap(&mut clock);
+            .collect()
+    }
 
-        // Every connected vehicle's BSM, then the CPMs, in vehicle order.
-        let mut tx: Vec<Transmission> = Vec::with_capacity(connected.len() * 2);
-        let mut tx_cpm: Vec<Option<usize>> = Vec::with_capacity(connected.len() * 2);
-        let mut cpms: Vec<SentCpm> = Vec::new();
+    /// Every connected vehicle's BSM, then its CPM if it sends one, in vehicle order.
+    fn transmissions(&self, connected: &[&Agent], decided: &[Decided]) -> Outgoing {
+        let mut out = Outgoing {
+            tx: Vec::with_capacity(connected.len() * 2),
+            tx_cpm: Vec::with_capacity(connected.len() * 2),
+            cpms: Vec::new(),
+        };
         let bsm_bits = self.obu.bsm_bytes * 8;
-        for (ego, d) in connected.iter().zip(&decided) {
+        for (ego, d) in connected.iter().zip(decided) {
             let position = (ego.pose.x, ego.pose.y);
-            tx.push(Transmission {
+            out.tx.push(Transmission {
                 sender: ego.id,
                 position,
                 kind: MessageKind::Bsm,
                 bits: bsm_bits,
             });
-            tx_cpm.push(None);
+            out.tx_cpm.push(None);
             if let Some(cpm) = &d.cpm {
                 let bytes = cpm.size_bytes(&self.obu);
-                tx.push(Transmission {
+                out.tx.push(Transmission {
                     sender: ego.id,
                     position,
                     kind: MessageKind::Cpm,
                     bits: bytes * 8,
                 });
-                tx_cpm.push(Some(cpms.len()));
-                cpms.push(SentCpm {
+                out.tx_cpm.push(Some(out.cpms.len()));
+                out.cpms.push(SentCpm {
                     sender: ego.id,
                     bytes,
                     objects: cpm.objects.len() as u32,
@@ -260,17 +332,19 @@ impl<'a> Simulation<'a> {
                 });
             }
         }
-        let stations: Vec<Station> = connected
-            .iter()
-            .map(|a| Station {
-                id: a.id,
-                position: (a.pose.x, a.pose.y),
-            })
-            .collect();
-        let outcome = self.channel.tick(t, &tx, &stations);
-        self.stages.channel += lap(&mut clock);
+        out
+    }
 
-        // Deliveries: receptions for the metrics, inboxes for the next tick.
+    /// Turn the channel's deliveries into receptions for the metrics and into next tick's
+    /// inboxes (messages, and received bits for ψ).
+    fn deliver(
+        &mut self,
+        t: u32,
+        connected: &[&Agent],
+        decided: &[Decided],
+        outgoing: &Outgoing,
+        deliveries: &[Delivery],
+    ) -> (Vec<Reception>, Vec<Reception>) {
         let index_of = IdIndex::new(connected.iter().map(|a| a.id));
         for v in &mut self.vehicles {
             v.bsms.clear();
@@ -286,25 +360,21 @@ impl<'a> Simulation<'a> {
             .iter()
             .map(|v| v.protocol.reads_received_messages())
             .collect();
-        for delivery in &outcome.deliveries {
-            let Some(message) = tx.get(delivery.tx_index) else {
+        for delivery in deliveries {
+            let Some(message) = outgoing.tx.get(delivery.tx_index) else {
                 continue;
             };
+            let cpm_index = outgoing.tx_cpm.get(delivery.tx_index).copied().flatten();
             let reception = Reception {
-                index: tx_cpm
-                    .get(delivery.tx_index)
-                    .copied()
-                    .flatten()
-                    .unwrap_or(0),
+                index: cpm_index.unwrap_or(0),
                 sender: message.sender,
                 receiver: delivery.receiver,
                 distance_m: delivery.distance_m,
                 delivered: delivery.delivered,
             };
-            if message.kind == MessageKind::Cpm {
-                cpm_receptions.push(reception);
-            } else {
-                bsm_receptions.push(reception);
+            match message.kind {
+                MessageKind::Cpm => cpm_receptions.push(reception),
+                MessageKind::Bsm => bsm_receptions.push(reception),
             }
             if !delivery.delivered || delivery.receiver == message.sender {
                 continue;
@@ -328,36 +398,7 @@ impl<'a> Simulation<'a> {
                 }
             }
         }
-
-        let vehicle_ticks: Vec<VehicleTick> = connected
-            .iter()
-            .zip(&decided)
-            .map(|(ego, d)| VehicleTick {
-                id: ego.id,
-                detected: d
-                    .detections
-                    .iter()
-                    .filter_map(|det| match det.truth {
-                        Truth::Agent(id) => Some(id),
-                        Truth::Obstacle(_) => None,
-                    })
-                    .collect(),
-                psi: d.psi,
-            })
-            .collect();
-        let row = self.metrics.record_tick(&TickInput {
-            tick: t,
-            agents: &agents,
-            vehicles: &vehicle_ticks,
-            cpms: &cpms,
-            cpm_receptions: &cpm_receptions,
-            bsm_receptions: &bsm_receptions,
-            channel_load: outcome.mean_load,
-        });
-        self.reception_buffers = (cpm_receptions, bsm_receptions);
-        self.stages.metrics += lap(&mut clock);
-        self.tick += 1;
-        Ok(Some(row))
+        (cpm_receptions, bsm_receptions)
     }
 
     /// Make `self.vehicles` line up with this tick's connected vehicles: keep the state of those
