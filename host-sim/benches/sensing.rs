@@ -5,7 +5,7 @@
 //! sensing, channel, protocols) must take under 2 ms.
 
 use civs_firmware::messages::Pose;
-use civs_sim::channel::{Channel, ChannelConfig, MessageKind, Station, Transmission};
+use civs_sim::channel::{Channel, ChannelConfig, MessageKind, Station, TickOutcome, Transmission};
 use civs_sim::sensors::{sensing_rng, CameraConfig, SensingWorld};
 use civs_sim::world::{Agent, AgentKind, Map};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -142,8 +142,12 @@ fn bench(c: &mut Criterion) {
         })
         .collect();
     let channel = Channel::new(ChannelConfig::default(), 1).expect("default channel is valid");
-    group.bench_function("channel_400_transmissions", |b| {
-        b.iter(|| channel.tick(0, &transmissions, &stations).deliveries.len())
+    let mut outcome = TickOutcome::default();
+    group.bench_function("channel_400_transmissions_reused_outcome", |b| {
+        b.iter(|| {
+            channel.tick_into(0, &transmissions, &stations, &mut outcome);
+            outcome.deliveries.len()
+        })
     });
     group.finish();
 }
