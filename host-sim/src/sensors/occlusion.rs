@@ -11,7 +11,7 @@
 //! exactly only against the outlines of its own bin, and the scan stops at the first outline
 //! farther than the corner. Since the extent bounds are conservative, the result is the same as
 //! the all-pairs test ([`super::SensingWorld::visibility_brute_force`]). Before any bin, a ray
-//! consults the building [`Horizon`], which ends most rays in a town without an exact test.
+//! consults the building horizon (`sensors/horizon.rs`), which ends most rays in a town without an exact test.
 
 use core::f32::consts::{PI, TAU};
 
