@@ -1,7 +1,7 @@
 //! What every connected vehicle received over the last W ticks, kept per tick as bit sets, so
 //! "does ego v know agent a from V2X?" is a few lookups per window tick, read-only and parallel.
 
-use super::ids::{IdIndex, IdMap};
+use super::ids::IdIndex;
 use super::TickInput;
 
 /// A fixed-size bit set.
@@ -31,39 +31,42 @@ pub(super) struct TickHistory {
     pub tick: u32,
     /// Connected vehicle id → its index this tick.
     station_index: IdIndex,
-    /// Agent id → the indices of this tick's CPMs reporting it.
-    reported_by: IdMap<u32, Vec<usize>>,
-    /// Per station index: the CPMs (by index) delivered to it.
-    cpm_delivered: Vec<Bits>,
+    /// Agent id → its index this tick.
+    agent_index: IdIndex,
+    /// Per station index: the agents (by agent index) reported in the CPMs delivered to it.
+    known: Vec<Bits>,
     /// Per station index: the stations (by index) it received a BSM or CPM from.
     heard: Vec<Bits>,
 }
 
 impl TickHistory {
     /// Index this tick's deliveries. Receptions at receivers that are not connected vehicles of
-    /// the tick are ignored.
+    /// the tick, and CPM objects that are no agent of the tick, are ignored.
     pub fn new(input: &TickInput<'_>) -> Self {
         let n = input.vehicles.len();
         let station_index = IdIndex::new(input.vehicles.iter().map(|v| v.id));
-        let mut reported_by: IdMap<u32, Vec<usize>> = IdMap::default();
-        for (c, cpm) in input.cpms.iter().enumerate() {
-            for &agent in &cpm.agents {
-                let list = reported_by.entry(agent).or_default();
-                // An agent listed twice in one CPM counts once.
-                if list.last() != Some(&c) {
-                    list.push(c);
-                }
-            }
-        }
-        let mut cpm_delivered = vec![Bits::with_len(input.cpms.len()); n];
+        let agent_index = IdIndex::new(input.agents.iter().map(|a| a.id));
+        let cpm_agents: Vec<Vec<usize>> = input
+            .cpms
+            .iter()
+            .map(|cpm| {
+                cpm.agents
+                    .iter()
+                    .filter_map(|&a| agent_index.get(a))
+                    .collect()
+            })
+            .collect();
+        let mut known = vec![Bits::with_len(input.agents.len()); n];
         let mut heard = vec![Bits::with_len(n); n];
-        let delivered = input.cpm_receptions.iter().filter(|r| r.delivered);
-        for r in delivered {
-            if let Some(rx) = station_index.get(r.receiver) {
-                cpm_delivered[rx].set(r.index);
-                if let Some(tx) = station_index.get(r.sender) {
-                    heard[rx].set(tx);
-                }
+        for r in input.cpm_receptions.iter().filter(|r| r.delivered) {
+            let Some(rx) = station_index.get(r.receiver) else {
+                continue;
+            };
+            for &a in cpm_agents.get(r.index).into_iter().flatten() {
+                known[rx].set(a);
+            }
+            if let Some(tx) = station_index.get(r.sender) {
+                heard[rx].set(tx);
             }
         }
         for r in input.bsm_receptions.iter().filter(|r| r.delivered) {
@@ -76,8 +79,8 @@ impl TickHistory {
         TickHistory {
             tick: input.tick,
             station_index,
-            reported_by,
-            cpm_delivered,
+            agent_index,
+            known,
             heard,
         }
     }
@@ -89,11 +92,10 @@ impl TickHistory {
 
     /// Whether the station at index `ego` received, this tick, a CPM reporting `agent`.
     pub fn cpm_reported(&self, ego: usize, agent: u32) -> bool {
-        let (Some(list), Some(bits)) = (self.reported_by.get(&agent), self.cpm_delivered.get(ego))
-        else {
-            return false;
-        };
-        list.iter().any(|&c| bits.get(c))
+        match (self.agent_index.get(agent), self.known.get(ego)) {
+            (Some(a), Some(bits)) => bits.get(a),
+            _ => false,
+        }
     }
 
     /// Whether the station at index `ego` received, this tick, a BSM or CPM from station `from`.
