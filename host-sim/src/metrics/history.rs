@@ -1,26 +1,51 @@
-//! What every connected vehicle received over the last W ticks, kept per tick as bit sets, so
-//! "does ego v know agent a from V2X?" is a few lookups per window tick, read-only and parallel.
+//! What every connected vehicle received over the last W ticks, kept per tick as bit matrices,
+//! so "does ego v know agent a from V2X?" is one bit test per window tick, read-only and parallel.
+
+use rayon::prelude::*;
 
 use super::ids::IdIndex;
-use super::TickInput;
+use super::{Reception, TickInput};
 
-/// A fixed-size bit set.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-struct Bits(Vec<u64>);
+/// Receptions per parallel chunk.
+const RECEPTION_CHUNK: usize = 8192;
 
-impl Bits {
-    fn with_len(n: usize) -> Self {
-        Bits(vec![0; n.div_ceil(64)])
-    }
+/// A rows × columns bit matrix in one allocation.
+#[derive(Clone, Debug, PartialEq, Eq)]
+struct BitMatrix {
+    words_per_row: usize,
+    words: Vec<u64>,
+}
 
-    fn set(&mut self, i: usize) {
-        if let Some(word) = self.0.get_mut(i / 64) {
-            *word |= 1 << (i % 64);
+impl BitMatrix {
+    fn new(rows: usize, columns: usize) -> Self {
+        let words_per_row = columns.div_ceil(64);
+        BitMatrix {
+            words_per_row,
+            words: vec![0; rows * words_per_row],
         }
     }
 
-    fn get(&self, i: usize) -> bool {
-        self.0.get(i / 64).is_some_and(|w| w & (1 << (i % 64)) != 0)
+    fn set(&mut self, row: usize, column: usize) {
+        if let Some(word) = self.words.get_mut(row * self.words_per_row + column / 64) {
+            *word |= 1 << (column % 64);
+        }
+    }
+
+    fn get(&self, row: usize, column: usize) -> bool {
+        if column / 64 >= self.words_per_row {
+            return false;
+        }
+        self.words
+            .get(row * self.words_per_row + column / 64)
+            .is_some_and(|w| w & (1 << (column % 64)) != 0)
+    }
+
+    /// `self |= other` (same shape).
+    fn or(mut self, other: BitMatrix) -> BitMatrix {
+        for (a, b) in self.words.iter_mut().zip(&other.words) {
+            *a |= b;
+        }
+        self
     }
 }
 
@@ -33,10 +58,10 @@ pub(super) struct TickHistory {
     station_index: IdIndex,
     /// Agent id → its index this tick.
     agent_index: IdIndex,
-    /// Per station index: the agents (by agent index) reported in the CPMs delivered to it.
-    known: Vec<Bits>,
-    /// Per station index: the stations (by index) it received a BSM or CPM from.
-    heard: Vec<Bits>,
+    /// Station index × agent index: the agent was reported in a CPM delivered to the station.
+    known: BitMatrix,
+    /// Station index × station index: a BSM or CPM from the second reached the first.
+    heard: BitMatrix,
 }
 
 impl TickHistory {
@@ -56,26 +81,40 @@ impl TickHistory {
                     .collect()
             })
             .collect();
-        let mut known = vec![Bits::with_len(input.agents.len()); n];
-        let mut heard = vec![Bits::with_len(n); n];
-        for r in input.cpm_receptions.iter().filter(|r| r.delivered) {
-            let Some(rx) = station_index.get(r.receiver) else {
-                continue;
-            };
-            for &a in cpm_agents.get(r.index).into_iter().flatten() {
-                known[rx].set(a);
-            }
-            if let Some(tx) = station_index.get(r.sender) {
-                heard[rx].set(tx);
-            }
-        }
-        for r in input.bsm_receptions.iter().filter(|r| r.delivered) {
-            if let (Some(rx), Some(tx)) =
-                (station_index.get(r.receiver), station_index.get(r.sender))
-            {
-                heard[rx].set(tx);
-            }
-        }
+        let stations = &station_index;
+        // Each chunk of receptions fills its own matrices; merged by OR, so the result does
+        // not depend on how rayon splits the work.
+        let known = input
+            .cpm_receptions
+            .par_chunks(RECEPTION_CHUNK)
+            .fold(
+                || BitMatrix::new(n, input.agents.len()),
+                |mut known, chunk| {
+                    for (rx, r) in delivered(chunk, stations) {
+                        for &a in cpm_agents.get(r.index).into_iter().flatten() {
+                            known.set(rx, a);
+                        }
+                    }
+                    known
+                },
+            )
+            .reduce(|| BitMatrix::new(n, input.agents.len()), BitMatrix::or);
+        let heard = input
+            .cpm_receptions
+            .par_chunks(RECEPTION_CHUNK)
+            .chain(input.bsm_receptions.par_chunks(RECEPTION_CHUNK))
+            .fold(
+                || BitMatrix::new(n, n),
+                |mut heard, chunk| {
+                    for (rx, r) in delivered(chunk, stations) {
+                        if let Some(tx) = stations.get(r.sender) {
+                            heard.set(rx, tx);
+                        }
+                    }
+                    heard
+                },
+            )
+            .reduce(|| BitMatrix::new(n, n), BitMatrix::or);
         TickHistory {
             tick: input.tick,
             station_index,
@@ -92,17 +131,25 @@ impl TickHistory {
 
     /// Whether the station at index `ego` received, this tick, a CPM reporting `agent`.
     pub fn cpm_reported(&self, ego: usize, agent: u32) -> bool {
-        match (self.agent_index.get(agent), self.known.get(ego)) {
-            (Some(a), Some(bits)) => bits.get(a),
-            _ => false,
-        }
+        self.agent_index
+            .get(agent)
+            .is_some_and(|a| self.known.get(ego, a))
     }
 
     /// Whether the station at index `ego` received, this tick, a BSM or CPM from station `from`.
     pub fn heard_from(&self, ego: usize, from: u32) -> bool {
-        match (self.index_of(from), self.heard.get(ego)) {
-            (Some(tx), Some(bits)) => bits.get(tx),
-            _ => false,
-        }
+        self.index_of(from)
+            .is_some_and(|tx| self.heard.get(ego, tx))
     }
+}
+
+/// The delivered receptions of `chunk` with their receiver's station index.
+fn delivered<'r>(
+    chunk: &'r [Reception],
+    stations: &'r IdIndex,
+) -> impl Iterator<Item = (usize, &'r Reception)> + 'r {
+    chunk
+        .iter()
+        .filter(|r| r.delivered)
+        .filter_map(|r| stations.get(r.receiver).map(|rx| (rx, r)))
 }
