@@ -28,7 +28,7 @@ use civs_firmware::congestion;
 use civs_firmware::messages::{Bsm, Cpm};
 use rayon::prelude::*;
 
-use crate::channel::{Channel, Delivery, MessageKind, Station, Transmission};
+use crate::channel::{Channel, Delivery, MessageKind, Station, TickOutcome, Transmission};
 use crate::config::RunConfig;
 use crate::metrics::ids::{IdIndex, IdMap};
 use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
@@ -95,6 +95,8 @@ pub struct Simulation<'a> {
     stages: StageTimes,
     /// CPM and BSM receptions of the tick, kept to reuse their allocations.
     reception_buffers: (Vec<Reception>, Vec<Reception>),
+    /// The channel's outcome of the tick, kept to reuse its allocations.
+    channel_outcome: TickOutcome,
 }
 
 /// Wall time spent in each stage of the loop (for `civs bench sim`; never in `metrics.json`).
@@ -159,6 +161,7 @@ impl<'a> Simulation<'a> {
             tick: 0,
             stages: StageTimes::default(),
             reception_buffers: (Vec::new(), Vec::new()),
+            channel_outcome: TickOutcome::default(),
         })
     }
 
@@ -213,7 +216,10 @@ impl<'a> Simulation<'a> {
                 position: (a.pose.x, a.pose.y),
             })
             .collect();
-        let outcome = self.channel.tick(t, &outgoing.tx, &stations);
+        // Reused across ticks: the deliveries of a dense tick are megabytes.
+        let mut outcome = std::mem::take(&mut self.channel_outcome);
+        self.channel
+            .tick_into(t, &outgoing.tx, &stations, &mut outcome);
         self.stages.channel += lap(&mut clock);
 
         let (cpm_receptions, bsm_receptions) =
@@ -244,6 +250,7 @@ impl<'a> Simulation<'a> {
             channel_load: outcome.mean_load,
         });
         self.reception_buffers = (cpm_receptions, bsm_receptions);
+        self.channel_outcome = outcome;
         self.stages.metrics += lap(&mut clock);
         self.tick += 1;
         Ok(Some(row))
