@@ -146,6 +146,9 @@ pub enum ConfigError {
     Serialise(String),
 }
 
+/// Most distance bins of the PRR-by-distance metric (1 m bins over 300 m fit comfortably).
+pub const MAX_PRR_BINS: usize = 1000;
+
 fn invalid(key: &str, value: impl ToString, allowed: impl ToString) -> ConfigError {
     ConfigError::Invalid {
         key: key.into(),
@@ -246,6 +249,21 @@ impl RunConfig {
                 "metrics.prr_range_m / prr_bin_m",
                 format!("{} / {}", m.prr_range_m, m.prr_bin_m),
                 "0 < prr_bin_m ≤ prr_range_m, finite",
+            ));
+        }
+        // Receptions only happen within the communication range, and every bin costs memory.
+        if f64::from(m.prr_range_m) > self.channel.range_m {
+            return Err(invalid(
+                "metrics.prr_range_m",
+                m.prr_range_m,
+                format!("at most channel.range_m = {} m", self.channel.range_m),
+            ));
+        }
+        if m.prr_range_m / m.prr_bin_m > MAX_PRR_BINS as f32 {
+            return Err(invalid(
+                "metrics.prr_bin_m",
+                m.prr_bin_m,
+                format!("at least prr_range_m / {MAX_PRR_BINS} (at most {MAX_PRR_BINS} bins)"),
             ));
         }
         Ok(())

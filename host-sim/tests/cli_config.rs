@@ -214,3 +214,16 @@ fn plot_draws_runs_side_by_side_as_svg_and_png() {
     assert!(!ok);
     assert!(stderr.contains(".svg or .png"), "{stderr}");
 }
+
+#[test]
+fn prr_bins_are_bounded_by_the_range_and_their_number() {
+    let stderr = simulate_with_config("[metrics]\nprr_range_m = 1e9\n");
+    assert!(stderr.contains("metrics.prr_range_m"), "{stderr}");
+    assert!(
+        stderr.contains("at most channel.range_m = 300 m"),
+        "{stderr}"
+    );
+    let stderr = simulate_with_config("[metrics]\nprr_bin_m = 0.0001\n");
+    assert!(stderr.contains("metrics.prr_bin_m"), "{stderr}");
+    assert!(stderr.contains("at most 1000 bins"), "{stderr}");
+}

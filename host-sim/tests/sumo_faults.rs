@@ -95,3 +95,25 @@ time.sleep(30)"#;
         .to_string();
     assert_eq!(err, "malformed TraCI reply to getVersion (0x00) at byte 1: status is for command 0x05, expected 0x00");
 }
+
+#[test]
+fn a_reply_length_beyond_any_real_reply_is_malformed_not_an_allocation() {
+    let dir = tempfile::tempdir().unwrap();
+    // A length field of 0xFFFFFFF0: four gibibytes that must not be allocated.
+    let reply = r#"c.recv(100)
+c.sendall(bytes([0xFF, 0xFF, 0xFF, 0xF0, 7, 0, 0, 0, 0, 0, 0]))
+time.sleep(30)"#;
+    let install = fake_sumo(dir.path(), reply);
+    let err = TraciTraffic::launch(&options(dir.path(), install))
+        .err()
+        .expect("an absurd length must fail")
+        .to_string();
+    assert!(
+        err.contains("malformed TraCI reply to getVersion (0x00)"),
+        "{err}"
+    );
+    assert!(
+        err.contains("reply length 4294967280 > 67108864 bytes"),
+        "{err}"
+    );
+}

@@ -183,6 +183,14 @@ pub(crate) fn diagnose(
             std::thread::sleep(Duration::from_millis(50));
         }
     }
+    if e.kind() == std::io::ErrorKind::InvalidData {
+        // The length field itself was refused (`traci::Connection::exchange`).
+        return SumoError::Malformed {
+            command: command.to_string(),
+            offset: 0,
+            detail: e.to_string(),
+        };
+    }
     if silent {
         SumoError::Timeout {
             command: command.to_string(),

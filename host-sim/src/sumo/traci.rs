@@ -406,6 +406,9 @@ impl Reply<'_> {
     }
 }
 
+/// Largest TraCI reply accepted, bytes (see [`Connection::exchange`]).
+pub const MAX_REPLY_BYTES: usize = 64 << 20;
+
 /// A TCP connection to SUMO's TraCI server.
 #[derive(Debug)]
 pub struct Connection {
@@ -434,6 +437,14 @@ impl Connection {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
                 format!("reply length {total} < 4"),
+            ));
+        }
+        // Trust no length before allocating for it: 200 vehicles' subscriptions are a few
+        // hundred kB, so a reply claiming more than this is malformed, not large.
+        if total > MAX_REPLY_BYTES {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("reply length {total} > {MAX_REPLY_BYTES} bytes"),
             ));
         }
         self.buffer.resize(total - 4, 0);
