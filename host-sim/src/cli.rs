@@ -33,16 +33,20 @@ pub enum Command {
     },
     /// Chart the metrics of one or more runs (their output directories) side by side.
     Plot(PlotArgs),
+    /// Print the default configuration: every key of `--config` files with its default value,
+    /// as TOML (save it, edit it, pass it with `--config`).
+    Defaults,
 }
 
 /// The keys of a run, each overriding the `--config` file (and the file the defaults).
 #[derive(Debug, Clone, Default, Args)]
 pub struct RunArgs {
     /// TOML file with any of the keys below and the sections traffic_model, sensors, channel,
-    /// etsi and metrics (a run's DIR/config.toml is one, with every key). Flags override it.
+    /// etsi and metrics (a run's DIR/config.toml is one, with every key; `civs defaults` prints
+    /// them all with their defaults). Flags override it.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Built-in map: town01 (≈394 m × 329 m, 20 junctions) or town02 (≈197 m × 197 m, 16
+    /// Built-in map: town01 (≈394 m × 329 m, 20 junctions) or town02 (≈202 m × 202 m, 16
     /// junctions) [default: town02]. Ignored with --traffic sumo|fcd (the network brings roads).
     #[arg(long)]
     pub map: Option<String>,
@@ -167,8 +171,22 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
             what: BenchCommand::Sim { run },
         } => bench_sim(&run),
         Command::Plot(args) => crate::plot::plot(&args.runs, &args.out),
+        Command::Defaults => {
+            print!("{DEFAULTS_HEADER}{}", RunConfig::default().to_toml()?);
+            Ok(())
+        }
     }
 }
+
+/// What `civs defaults` prints before the keys.
+const DEFAULTS_HEADER: &str = "\
+# civs run configuration: every key with its default (`civs defaults`). Pass an edited copy with
+# `civs simulate --config FILE`; flags given on the command line override it. Units: metres,
+# seconds, m/s, degrees for camera angles, bits per second for channel.gamma_bps. The meaning,
+# unit and allowed values of each key are in `cargo doc -p civs-sim` (modules config, traffic,
+# sensors, channel, protocols, metrics); a bad value is refused with its key and allowed values.
+
+";
 
 fn progress_bar(total: u32, quiet: bool) -> indicatif::ProgressBar {
     if quiet || !std::io::stderr().is_terminal() {
@@ -196,6 +214,15 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     let result = sim::run(&config, &mut |done, _| bar.set_position(u64::from(done)))?;
     bar.finish_and_clear();
     sim::write_outputs(&args.out, &config, &result.rows, &result.report)?;
+    if result.report.ended_early {
+        // Written as complete for the time that was simulated, but say so: a trace shorter than
+        // --duration is easy to miss in metrics.json alone.
+        eprintln!(
+            "warning: the traffic source ended after {} s of the {} s asked for; metrics cover \
+             the simulated time only (\"ended_early\": true in metrics.json)",
+            result.report.sim_seconds, config.duration
+        );
+    }
     if !args.quiet {
         eprintln!(
             "{} s simulated in {:.1} s; metrics in {}",

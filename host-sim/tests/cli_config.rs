@@ -227,3 +227,23 @@ fn prr_bins_are_bounded_by_the_range_and_their_number() {
     assert!(stderr.contains("metrics.prr_bin_m"), "{stderr}");
     assert!(stderr.contains("at most 1000 bins"), "{stderr}");
 }
+
+#[test]
+fn civs_defaults_prints_every_key_as_a_config_that_reads_back_as_the_defaults() {
+    let (ok, stdout, stderr) = civs(&["defaults"]);
+    assert!(ok, "{stderr}");
+    for section in [
+        "[traffic_model]",
+        "[sensors.detection]",
+        "[channel]",
+        "[etsi]",
+        "[metrics]",
+    ] {
+        assert!(stdout.contains(section), "{section} missing:\n{stdout}");
+    }
+    let read = RunConfig::from_toml(&stdout, Path::new("defaults.toml")).expect("reads back");
+    assert_eq!(
+        read.to_toml().unwrap(),
+        RunConfig::default().to_toml().unwrap()
+    );
+}
