@@ -22,15 +22,33 @@ pub fn reception_uniform(
     receiver: u32,
     kind: MessageKind,
 ) -> f64 {
-    let kind = match kind {
-        MessageKind::Bsm => 1u64,
-        MessageKind::Cpm => 2u64,
-    };
-    let a = mix(seed ^ 0xc1a5_5eed_0000_0000);
-    let b = mix(a ^ (((tick as u64) << 8) | kind));
-    let c = mix(b ^ (((sender as u64) << 32) | receiver as u64));
-    // The top 53 bits as a double in [0, 1).
-    (c >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    TickDraws::new(seed, tick, kind).uniform(sender, receiver)
+}
+
+/// The draws of one (run seed, tick, message kind): the first two rounds of the hash, done once,
+/// so each reception costs one round. Identical to [`reception_uniform`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TickDraws(u64);
+
+impl TickDraws {
+    /// The stream of `kind` in `tick` of the run seeded `seed`.
+    #[inline]
+    pub fn new(seed: u64, tick: u32, kind: MessageKind) -> Self {
+        let kind = match kind {
+            MessageKind::Bsm => 1u64,
+            MessageKind::Cpm => 2u64,
+        };
+        let a = mix(seed ^ 0xc1a5_5eed_0000_0000);
+        TickDraws(mix(a ^ (((tick as u64) << 8) | kind)))
+    }
+
+    /// The uniform draw in `[0, 1)` of the reception from `sender` at `receiver`.
+    #[inline]
+    pub fn uniform(self, sender: u32, receiver: u32) -> f64 {
+        let c = mix(self.0 ^ (((sender as u64) << 32) | receiver as u64));
+        // The top 53 bits as a double in [0, 1).
+        (c >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
 }
 
 #[cfg(test)]
@@ -55,5 +73,7 @@ mod tests {
         assert_ne!(base, reception_uniform(1, 7, 4, 3, MessageKind::Cpm));
         assert_ne!(base, reception_uniform(1, 7, 3, 4, MessageKind::Bsm));
         assert_eq!(base, reception_uniform(1, 7, 3, 4, MessageKind::Cpm));
+        let stream = TickDraws::new(1, 7, MessageKind::Cpm);
+        assert_eq!(base.to_bits(), stream.uniform(3, 4).to_bits());
     }
 }

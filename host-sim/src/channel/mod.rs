@@ -20,11 +20,10 @@
 pub mod draw;
 mod neighbours;
 
-use std::collections::HashMap;
-
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::metrics::ids::IdMap;
 use crate::world::Point;
 use neighbours::Neighbourhood;
 
@@ -129,6 +128,8 @@ pub struct Delivery {
     pub tx_index: usize,
     /// Receiver's station id.
     pub receiver: u32,
+    /// Receiver's index in the stations slice given to [`Channel::tick`].
+    pub station: u32,
     /// Sender–receiver distance, metres.
     pub distance_m: f32,
     /// Whether it was received.
@@ -232,7 +233,8 @@ impl Channel {
         let s = mean_message_bits(transmissions);
 
         // Distinct senders, in order of first transmission, and each transmission's sender slot.
-        let mut slot_of: HashMap<u32, u32> = HashMap::with_capacity(transmissions.len());
+        let mut slot_of: IdMap<u32, u32> = IdMap::default();
+        slot_of.reserve(transmissions.len());
         let mut sender_points: Vec<Point> = Vec::with_capacity(transmissions.len());
         let mut sender_ids: Vec<u32> = Vec::with_capacity(transmissions.len());
         let tx_slot: Vec<u32> = transmissions
@@ -249,15 +251,12 @@ impl Channel {
         // λ per station: distinct senders within the interference distance, itself excluded.
         let senders = Neighbourhood::new(&sender_points);
         out.loads.clear();
-        out.loads.par_extend(stations.par_iter().map_init(
-            || (Vec::new(), Vec::new()),
-            |(near, scratch), st| {
-                near.clear();
-                senders.within(st.position, cfg.interference_m, near, scratch);
-                let transmitters = near
-                    .iter()
-                    .filter(|&&(i, _)| sender_ids[i as usize] != st.id)
-                    .count() as u32;
+        out.loads
+            .par_extend(stations.par_iter().map_init(Vec::new, |scratch, st| {
+                let mut transmitters = 0u32;
+                senders.for_each_within(st.position, cfg.interference_m, scratch, |i, _| {
+                    transmitters += u32::from(sender_ids[i as usize] != st.id);
+                });
                 let load = load_term(transmitters, s, cfg);
                 ReceiverLoad {
                     receiver: st.id,
@@ -265,8 +264,7 @@ impl Channel {
                     load,
                     reception_probability: (-load).exp(),
                 }
-            },
-        ));
+            }));
 
         // Receivers per sender (shared by its BSM and CPM), in stations-slice order, the sender
         // itself left out.
@@ -276,9 +274,12 @@ impl Channel {
             .par_iter()
             .zip(sender_ids.par_iter())
             .map_init(Vec::new, |scratch, (&p, &id)| {
-                let mut near = Vec::new();
-                receivers.within(p, cfg.range_m, &mut near, scratch);
-                near.retain(|&(i, _)| stations[i as usize].id != id);
+                let mut near = Vec::with_capacity(stations.len());
+                receivers.for_each_within(p, cfg.range_m, scratch, |i, d2| {
+                    if stations[i as usize].id != id {
+                        near.push((i, d2.sqrt() as f32));
+                    }
+                });
                 near
             })
             .collect();
@@ -288,6 +289,7 @@ impl Channel {
         let blank = Delivery {
             tx_index: 0,
             receiver: 0,
+            station: 0,
             distance_m: 0.0,
             delivered: false,
         };
@@ -302,19 +304,26 @@ impl Channel {
             rest = tail;
         }
         let loads = &out.loads;
+        let streams = [
+            draw::TickDraws::new(self.seed, tick, MessageKind::Bsm),
+            draw::TickDraws::new(self.seed, tick, MessageKind::Cpm),
+        ];
         slices
             .into_par_iter()
             .enumerate()
+            .with_min_len(8)
             .for_each(|(tx_index, slice)| {
                 let t = &transmissions[tx_index];
+                let stream = streams[usize::from(t.kind == MessageKind::Cpm)];
                 let near = &in_range[tx_slot[tx_index] as usize];
                 for (d, &(i, distance_m)) in slice.iter_mut().zip(near) {
                     let receiver = stations[i as usize].id;
-                    let u = draw::reception_uniform(self.seed, tick, t.sender, receiver, t.kind);
+                    let u = stream.uniform(t.sender, receiver);
                     let delivered = u < loads[i as usize].reception_probability;
                     *d = Delivery {
                         tx_index,
                         receiver,
+                        station: i,
                         distance_m,
                         delivered,
                     };

@@ -37,6 +37,7 @@ impl<'a> Neighbourhood<'a> {
 
     /// Appends `(index, distance)` of every point within `radius` (inclusive) of `centre`, in
     /// ascending index order; distances are computed in f64 so boundary cases are exact.
+    #[cfg(test)]
     pub fn within(
         &self,
         centre: Point,
@@ -44,23 +45,41 @@ impl<'a> Neighbourhood<'a> {
         out: &mut Vec<(u32, f32)>,
         scratch: &mut Vec<u32>,
     ) {
+        self.for_each_within(centre, radius, scratch, |i, d2| {
+            out.push((i, d2.sqrt() as f32));
+        });
+    }
+
+    /// Calls `found(index, squared distance)` for every point within `radius` (inclusive) of
+    /// `centre`, in ascending index order: the points [`within`](Self::within) returns.
+    pub fn for_each_within(
+        &self,
+        centre: Point,
+        radius: f64,
+        scratch: &mut Vec<u32>,
+        mut found: impl FnMut(u32, f64),
+    ) {
         let r2 = radius * radius;
-        let mut test = |i: u32| {
-            let p = self.points[i as usize];
-            let (dx, dy) = (p.0 as f64 - centre.0 as f64, p.1 as f64 - centre.1 as f64);
+        let (cx, cy) = (centre.0 as f64, centre.1 as f64);
+        let mut test = |i: u32, p: Point| {
+            let (dx, dy) = (p.0 as f64 - cx, p.1 as f64 - cy);
             let d2 = dx * dx + dy * dy;
             if d2 <= r2 {
-                out.push((i, d2.sqrt() as f32));
+                found(i, d2);
             }
         };
         if radius as f32 * 2.0 >= self.extent {
             // The query covers (nearly) everything: a scan is cheaper than cells and a sort.
-            (0..self.points.len() as u32).for_each(&mut test);
+            for (i, &p) in self.points.iter().enumerate() {
+                test(i as u32, p);
+            }
         } else {
             scratch.clear();
             self.grid.query_radius(centre, radius as f32 + 1.0, scratch);
             scratch.sort_unstable();
-            scratch.iter().for_each(|&i| test(i));
+            for &i in scratch.iter() {
+                test(i, self.points[i as usize]);
+            }
         }
     }
 }

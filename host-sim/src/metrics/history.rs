@@ -31,6 +31,7 @@ impl BitMatrix {
         }
     }
 
+    #[inline]
     fn get(&self, row: usize, column: usize) -> bool {
         if column / 64 >= self.words_per_row {
             return false;
@@ -129,17 +130,25 @@ impl TickHistory {
         self.station_index.get(id)
     }
 
-    /// Whether the station at index `ego` received, this tick, a CPM reporting `agent`.
-    pub fn cpm_reported(&self, ego: usize, agent: u32) -> bool {
-        self.agent_index
-            .get(agent)
-            .is_some_and(|a| self.known.get(ego, a))
+    /// The index of agent `id` in this tick (the column of [`cpm_reported_at`]).
+    ///
+    /// [`cpm_reported_at`]: Self::cpm_reported_at
+    pub fn agent_column(&self, id: u32) -> Option<usize> {
+        self.agent_index.get(id)
     }
 
-    /// Whether the station at index `ego` received, this tick, a BSM or CPM from station `from`.
-    pub fn heard_from(&self, ego: usize, from: u32) -> bool {
-        self.index_of(from)
-            .is_some_and(|tx| self.heard.get(ego, tx))
+    /// Whether the station at index `ego` received, this tick, a CPM reporting the agent at
+    /// index `agent` of this tick.
+    #[inline]
+    pub fn cpm_reported_at(&self, ego: usize, agent: usize) -> bool {
+        self.known.get(ego, agent)
+    }
+
+    /// Whether the station at index `ego` received, this tick, a BSM or CPM from the station at
+    /// index `from`.
+    #[inline]
+    pub fn heard_from_at(&self, ego: usize, from: usize) -> bool {
+        self.heard.get(ego, from)
     }
 }
 

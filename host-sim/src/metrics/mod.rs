@@ -342,48 +342,85 @@ impl Metrics {
         let r2 = self.config.eval_radius_m * self.config.eval_radius_m;
         let t = input.tick;
         let window = self.aoi.len();
+        // Per window tick, newest first: each of this tick's agents' column in that tick's
+        // matrices (`NONE` when absent), looked up once for all egos. `heard` only for connected
+        // cars: only they send BSMs and CPMs.
+        const NONE: u32 = u32::MAX;
+        let column = |i: Option<usize>| i.map_or(NONE, |i| i as u32);
+        let columns: Vec<WindowTick<'_>> = self
+            .history
+            .iter()
+            .rev()
+            .map(|h| WindowTick {
+                age: t.saturating_sub(h.tick),
+                history: h,
+                known: input
+                    .agents
+                    .iter()
+                    .map(|a| column(h.agent_column(a.id)))
+                    .collect(),
+                heard: input
+                    .agents
+                    .iter()
+                    .map(|a| match a.kind {
+                        AgentKind::ConnectedCar => column(h.index_of(a.id)),
+                        _ => NONE,
+                    })
+                    .collect(),
+            })
+            .collect();
         input
             .vehicles
             .par_iter()
-            .map(|v| {
-                let mut c = VehicleCounts {
-                    aoi: vec![0; window],
-                    ..VehicleCounts::default()
-                };
-                let Some(ego) = by_id.get(&v.id) else {
-                    return c;
-                };
-                // The ego's index in each window tick, newest first.
-                let past: Vec<(u32, &TickHistory, usize)> = self
-                    .history
-                    .iter()
-                    .rev()
-                    .filter_map(|h| h.index_of(v.id).map(|i| (t.saturating_sub(h.tick), h, i)))
-                    .collect();
-                for a in input.agents {
-                    let (dx, dy) = (a.pose.x - ego.pose.x, a.pose.y - ego.pose.y);
-                    if a.id == v.id || dx * dx + dy * dy > r2 {
-                        continue;
+            .map_init(
+                || (Vec::new(), Vec::new()),
+                |(past, detected), v| {
+                    let mut c = VehicleCounts {
+                        aoi: vec![0; window],
+                        ..VehicleCounts::default()
+                    };
+                    let Some(ego) = by_id.get(&v.id) else {
+                        return c;
+                    };
+                    // The window ticks the ego was present in, with its row, newest first.
+                    past.clear();
+                    past.extend(
+                        columns
+                            .iter()
+                            .filter_map(|w| w.history.index_of(v.id).map(|row| (w, row))),
+                    );
+                    detected.clear();
+                    detected.extend_from_slice(&v.detected);
+                    detected.sort_unstable();
+                    for (ai, a) in input.agents.iter().enumerate() {
+                        let (dx, dy) = (a.pose.x - ego.pose.x, a.pose.y - ego.pose.y);
+                        if a.id == v.id || dx * dx + dy * dy > r2 {
+                            continue;
+                        }
+                        c.truth += 1;
+                        let local = detected.binary_search(&a.id).is_ok();
+                        // The newest CPM within the window reporting the agent.
+                        let cpm_age = past
+                            .iter()
+                            .find(|(w, row)| {
+                                let col = w.known[ai];
+                                col != NONE && w.history.cpm_reported_at(*row, col as usize)
+                            })
+                            .map(|(w, _)| w.age);
+                        let heard = past.iter().any(|(w, row)| {
+                            let col = w.heard[ai];
+                            col != NONE && w.history.heard_from_at(*row, col as usize)
+                        });
+                        c.known_local += u64::from(local);
+                        c.known += u64::from(local || cpm_age.is_some());
+                        c.ear_known += u64::from(heard || cpm_age.is_some());
+                        if let Some(slot) = cpm_age.and_then(|age| c.aoi.get_mut(age as usize)) {
+                            *slot += 1;
+                        }
                     }
-                    c.truth += 1;
-                    let local = v.detected.contains(&a.id);
-                    // The newest CPM within the window reporting the agent.
-                    let cpm_age = past
-                        .iter()
-                        .find(|(_, h, i)| h.cpm_reported(*i, a.id))
-                        .map(|(age, _, _)| *age);
-                    // Only connected cars send BSMs and CPMs.
-                    let heard = a.kind == AgentKind::ConnectedCar
-                        && past.iter().any(|(_, h, i)| h.heard_from(*i, a.id));
-                    c.known_local += u64::from(local);
-                    c.known += u64::from(local || cpm_age.is_some());
-                    c.ear_known += u64::from(heard || cpm_age.is_some());
-                    if let Some(slot) = cpm_age.and_then(|age| c.aoi.get_mut(age as usize)) {
-                        *slot += 1;
-                    }
-                }
-                c
-            })
+                    c
+                },
+            )
             .collect()
     }
 
@@ -391,6 +428,17 @@ impl Metrics {
     pub fn summary(&self) -> MetricsSummary {
         summary::summarise(self)
     }
+}
+
+/// One window tick as [`Metrics::evaluate`] reads it.
+struct WindowTick<'h> {
+    /// Its age at the evaluated tick, ticks.
+    age: u32,
+    history: &'h TickHistory,
+    /// Per agent of the evaluated tick: its column in `history`'s CPM-knowledge matrix.
+    known: Vec<u32>,
+    /// Per agent of the evaluated tick: its station index in `history` (connected cars only).
+    heard: Vec<u32>,
 }
 
 /// `num / den`, `None` when `den` is 0.

@@ -30,7 +30,7 @@ use rayon::prelude::*;
 
 use crate::channel::{Channel, Delivery, MessageKind, Station, TickOutcome, Transmission};
 use crate::config::RunConfig;
-use crate::metrics::ids::{IdIndex, IdMap};
+use crate::metrics::ids::IdMap;
 use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
 use crate::protocols::{ObuView, Protocol, ProtocolError};
 use crate::sensors::{sensing_rng, CameraConfig, Detection, SensingWorld, Truth};
@@ -134,6 +134,8 @@ struct Outgoing {
     tx: Vec<Transmission>,
     /// Per transmission: the index of its CPM in `cpms` (`None` for BSMs).
     tx_cpm: Vec<Option<usize>>,
+    /// Per transmission: the sender's index among the connected vehicles.
+    tx_from: Vec<usize>,
     cpms: Vec<SentCpm>,
 }
 
@@ -310,10 +312,11 @@ impl<'a> Simulation<'a> {
         let mut out = Outgoing {
             tx: Vec::with_capacity(connected.len() * 2),
             tx_cpm: Vec::with_capacity(connected.len() * 2),
+            tx_from: Vec::with_capacity(connected.len() * 2),
             cpms: Vec::new(),
         };
         let bsm_bits = self.obu.bsm_bytes * 8;
-        for (ego, d) in connected.iter().zip(decided) {
+        for (from, (ego, d)) in connected.iter().zip(decided).enumerate() {
             let position = (ego.pose.x, ego.pose.y);
             out.tx.push(Transmission {
                 sender: ego.id,
@@ -322,6 +325,7 @@ impl<'a> Simulation<'a> {
                 bits: bsm_bits,
             });
             out.tx_cpm.push(None);
+            out.tx_from.push(from);
             if let Some(cpm) = &d.cpm {
                 let bytes = cpm.size_bytes(&self.obu);
                 out.tx.push(Transmission {
@@ -331,6 +335,7 @@ impl<'a> Simulation<'a> {
                     bits: bytes * 8,
                 });
                 out.tx_cpm.push(Some(out.cpms.len()));
+                out.tx_from.push(from);
                 out.cpms.push(SentCpm {
                     sender: ego.id,
                     bytes,
@@ -352,7 +357,6 @@ impl<'a> Simulation<'a> {
         outgoing: &Outgoing,
         deliveries: &[Delivery],
     ) -> (Vec<Reception>, Vec<Reception>) {
-        let index_of = IdIndex::new(connected.iter().map(|a| a.id));
         for v in &mut self.vehicles {
             v.bsms.clear();
             v.cpms.clear();
@@ -367,39 +371,40 @@ impl<'a> Simulation<'a> {
             .iter()
             .map(|v| v.protocol.reads_received_messages())
             .collect();
-        for delivery in deliveries {
-            let Some(message) = outgoing.tx.get(delivery.tx_index) else {
+        // The deliveries come grouped by transmission, in transmission order.
+        for group in deliveries.chunk_by(|a, b| a.tx_index == b.tx_index) {
+            let tx_index = group[0].tx_index;
+            let Some(message) = outgoing.tx.get(tx_index) else {
                 continue;
             };
-            let cpm_index = outgoing.tx_cpm.get(delivery.tx_index).copied().flatten();
-            let reception = Reception {
+            let cpm_index = outgoing.tx_cpm.get(tx_index).copied().flatten();
+            let receptions = match message.kind {
+                MessageKind::Cpm => &mut cpm_receptions,
+                MessageKind::Bsm => &mut bsm_receptions,
+            };
+            receptions.extend(group.iter().map(|delivery| Reception {
                 index: cpm_index.unwrap_or(0),
                 sender: message.sender,
                 receiver: delivery.receiver,
                 distance_m: delivery.distance_m,
                 delivered: delivery.delivered,
-            };
-            match message.kind {
-                MessageKind::Cpm => cpm_receptions.push(reception),
-                MessageKind::Bsm => bsm_receptions.push(reception),
-            }
-            if !delivery.delivered || delivery.receiver == message.sender {
-                continue;
-            }
-            let (Some(rx), Some(from)) = (
-                index_of.get(delivery.receiver),
-                index_of.get(message.sender),
-            ) else {
-                continue;
-            };
-            let receiver = &mut self.vehicles[rx];
-            receiver.received_bits += u64::from(message.bits);
-            if reads[rx] {
-                match message.kind {
-                    MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
-                    MessageKind::Cpm => {
-                        if let Some(cpm) = decided[from].cpm.as_ref() {
-                            receiver.cpms.push(cpm.clone());
+            }));
+            let from = outgoing.tx_from[tx_index];
+            for delivery in group {
+                if !delivery.delivered || delivery.receiver == message.sender {
+                    continue;
+                }
+                // The stations given to the channel are the connected vehicles, in order.
+                let rx = delivery.station as usize;
+                let receiver = &mut self.vehicles[rx];
+                receiver.received_bits += u64::from(message.bits);
+                if reads[rx] {
+                    match message.kind {
+                        MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
+                        MessageKind::Cpm => {
+                            if let Some(cpm) = decided[from].cpm.as_ref() {
+                                receiver.cpms.push(cpm.clone());
+                            }
                         }
                     }
                 }

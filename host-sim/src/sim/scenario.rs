@@ -3,7 +3,8 @@
 //! - `builtin`: the built-in map (`map`) and microscopic traffic model;
 //! - `sumo`: the SUMO network `net` (with the occluders of `additional`) and SUMO itself over
 //!   TraCI, driving the routes of `routes`, or — without `routes` — random trips for `vehicles`
-//!   connected cars covering `duration`;
+//!   connected cars (plus buses, trucks, bicycles and pedestrians in the shares of
+//!   `[traffic_model]`) covering `duration`; `sumo_args` go to `sumo` verbatim;
 //! - `fcd`: the network `net` and a replay of the FCD trace `fcd` (vehicle types from `routes`
 //!   when given).
 
@@ -49,8 +50,16 @@ pub fn build_world(config: &RunConfig) -> Result<World, SimError> {
             let mut opts = SumoOptions::new(net);
             opts.routes = config.routes.iter().cloned().collect();
             opts.seed = config.seed;
+            // Random trips (without routes) follow the built-in model's mix of road users.
+            let share = |s: f32| (config.vehicles as f64 * f64::from(s)).round() as usize;
+            let mix = &config.traffic_model;
             opts.trips.connected = config.vehicles;
+            opts.trips.buses = share(mix.bus_share);
+            opts.trips.trucks = share(mix.truck_share);
+            opts.trips.bicycles = share(mix.bicycle_share);
+            opts.trips.pedestrians = share(mix.pedestrian_share);
             opts.trips.duration_s = config.duration;
+            opts.extra_args = config.sumo_args.clone();
             let traffic =
                 TraciTraffic::launch(&opts).map_err(|e| world_error("cannot start SUMO", e))?;
             Ok(World {
