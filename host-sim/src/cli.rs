@@ -81,6 +81,10 @@ pub struct RunArgs {
     /// Firmware model blob, for --protocol drl.
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
+    /// An option for `sumo` itself, with --traffic sumo (repeat it: `--sumo-arg=--time-to-teleport
+    /// --sumo-arg=60`). Appended to the file's `sumo_args`.
+    #[arg(long = "sumo-arg", value_name = "ARG", allow_hyphen_values = true)]
+    pub sumo_args: Vec<String>,
 }
 
 impl RunArgs {
@@ -119,6 +123,7 @@ impl RunArgs {
                 *slot = Some(v.clone());
             }
         }
+        c.sumo_args.extend(self.sumo_args.iter().cloned());
         // The density is `vehicles`; the traffic model's own count follows it.
         c.traffic_model.connected = c.vehicles;
         c.validate()?;

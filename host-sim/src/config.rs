@@ -70,6 +70,9 @@ pub struct RunConfig {
     pub fcd: Option<PathBuf>,
     /// Model blob of the firmware's DQN, for `protocol = "drl"`.
     pub model: Option<PathBuf>,
+    /// Extra command-line options handed to `sumo` verbatim, for `traffic = "sumo"` (e.g.
+    /// `["--time-to-teleport", "60"]`).
+    pub sumo_args: Vec<String>,
     /// The built-in traffic model (`[traffic_model]`); its `connected` is always `vehicles`.
     pub traffic_model: TrafficConfig,
     /// The roof cameras and their detector (`[sensors]`).
@@ -96,6 +99,7 @@ impl Default for RunConfig {
             routes: None,
             fcd: None,
             model: None,
+            sumo_args: Vec::new(),
             traffic_model: TrafficConfig {
                 connected: 200,
                 ..TrafficConfig::default()

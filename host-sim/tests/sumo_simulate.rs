@@ -289,3 +289,34 @@ fn a_sumo_killed_mid_run_stops_civs_with_sumo_exited_and_no_metrics() {
         "no metrics.json for an interrupted run"
     );
 }
+
+#[test]
+fn sumo_args_reach_sumo_itself() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let out_dir = dir.path().join("out");
+    // An option SUMO does not know: SUMO refuses it, so the error shows that it got there.
+    let out = civs()
+        .args([
+            "simulate",
+            "--traffic",
+            "sumo",
+            "--vehicles",
+            "5",
+            "--duration",
+            "1",
+        ])
+        .arg("--net")
+        .arg(&net)
+        .arg("--sumo-arg=--no-such-sumo-option")
+        .arg("--out")
+        .arg(&out_dir)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(stderr.contains("no-such-sumo-option"), "{stderr}");
+    assert!(!out_dir.join("metrics.json").exists());
+}
