@@ -44,18 +44,42 @@ pub fn segments_intersect(p: Point, q: Point, a: Point, b: Point) -> bool {
 /// The sensor is never inside another outline in a valid scene, and a corner of the target inside
 /// an occluder is hidden only if the segment crosses that occluder's boundary, which it then does
 /// (it starts outside); so the boundary test is the line-of-sight test.
+///
+/// Equal to [`segments_intersect`] on every edge: each vertex's side of the line `p–q` is
+/// computed once (the same float operations) and shared by its two edges, and an outline with
+/// every vertex strictly on one side is rejected without any edge test.
 #[inline]
 pub fn segment_hits_outline(p: Point, q: Point, outline: &[Point]) -> bool {
     let n = outline.len();
     if n == 0 {
         return false;
     }
+    let d = sub(q, p);
+    let side = |v: Point| cross(d, sub(v, p));
     let mut prev = outline[n - 1];
+    let mut o_prev = side(prev);
     for &next in outline {
-        if segments_intersect(p, q, prev, next) {
-            return true;
+        let o_next = side(next);
+        // Edge prev–next: (o1, o2) = (o_prev, o_next) as in `segments_intersect(p, q, prev, next)`.
+        if !((o_prev > 0.0 && o_next > 0.0) || (o_prev < 0.0 && o_next < 0.0)) {
+            let e = sub(next, prev);
+            let o3 = cross(e, sub(p, prev));
+            let o4 = cross(e, sub(q, prev));
+            if !((o3 > 0.0 && o4 > 0.0) || (o3 < 0.0 && o4 < 0.0)) {
+                if o_prev == 0.0 && o_next == 0.0 {
+                    let along = |v: Point| v.0 * d.0 + v.1 * d.1;
+                    let (s0, s1) = (along(p), along(q));
+                    let (t0, t1) = (along(prev), along(next));
+                    if s0.min(s1) <= t0.max(t1) && t0.min(t1) <= s0.max(s1) {
+                        return true;
+                    }
+                } else {
+                    return true;
+                }
+            }
         }
         prev = next;
+        o_prev = o_next;
     }
     false
 }
@@ -181,6 +205,33 @@ mod tests {
         let square = [(1.0, -0.5), (2.0, -0.5), (2.0, 0.5), (1.0, 0.5)];
         assert!(segment_hits_outline((0.0, 0.0), (3.0, 0.0), &square));
         assert!(!segment_hits_outline((0.0, 0.0), (3.0, 2.0), &square));
+    }
+
+    #[test]
+    fn outline_test_equals_the_per_edge_test() {
+        // Pseudo-random segments against a hexagon and a square, touching and collinear cases
+        // included by snapping to a coarse lattice.
+        let hexagon: Vec<Point> = (0..6)
+            .map(|k| {
+                let t = k as f32 * core::f32::consts::TAU / 6.0;
+                (2.0 * t.cos(), 2.0 * t.sin())
+            })
+            .collect();
+        let square = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
+        let mut state = 12345u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            ((state >> 8) % 13) as f32 * 0.5 - 3.0
+        };
+        for _ in 0..20_000 {
+            let (p, q) = ((next(), next()), (next(), next()));
+            for outline in [&hexagon[..], &square[..]] {
+                let n = outline.len();
+                let per_edge =
+                    (0..n).any(|i| segments_intersect(p, q, outline[(i + n - 1) % n], outline[i]));
+                assert_eq!(segment_hits_outline(p, q, outline), per_edge, "{p:?} {q:?}");
+            }
+        }
     }
 
     #[test]

@@ -52,13 +52,23 @@ pub(super) struct Horizon {
     /// Metres: the least of the horizon and the farthest camera range touching the bin; −1 where
     /// no camera looks. Nothing wholly beyond its bins' reach can be seen or hide anything seen.
     pub reach: [f32; HORIZON_BINS],
+    /// The farthest [`reach`](Self::reach) over all bins (−1 if no camera looks anywhere).
+    pub max_reach: f32,
+    /// Range-maximum table of `reach` (cyclic): `levels[k - 1][i]` is the farthest reach over
+    /// the `2^k` bins from `i`, so [`reach_over`](Self::reach_over) takes two lookups.
+    levels: [[f32; HORIZON_BINS]; LEVELS],
 }
+
+/// Levels of the range-maximum table: spans 2, 4, …, [`HORIZON_BINS`].
+const LEVELS: usize = HORIZON_BINS.trailing_zeros() as usize;
 
 impl Default for Horizon {
     fn default() -> Self {
         Horizon {
             distance: [f32::INFINITY; HORIZON_BINS],
             reach: [f32::INFINITY; HORIZON_BINS],
+            max_reach: f32::INFINITY,
+            levels: [[f32::INFINITY; HORIZON_BINS]; LEVELS],
         }
     }
 }
@@ -89,6 +99,30 @@ impl Horizon {
         }
         for (reach, &horizon) in self.reach.iter_mut().zip(self.distance.iter()) {
             *reach = reach.min(horizon);
+        }
+        self.max_reach = self.reach.iter().copied().fold(-1.0, f32::max);
+        // Straight loops without a modulo (the wrapped tail apart), so they vectorise.
+        fn span_max(src: &[f32; HORIZON_BINS], dst: &mut [f32; HORIZON_BINS], half: usize) {
+            let n = HORIZON_BINS;
+            for ((d, &x), &y) in dst[..n - half]
+                .iter_mut()
+                .zip(&src[..n - half])
+                .zip(&src[half..])
+            {
+                *d = x.max(y);
+            }
+            for ((d, &x), &y) in dst[n - half..]
+                .iter_mut()
+                .zip(&src[n - half..])
+                .zip(&src[..half])
+            {
+                *d = x.max(y);
+            }
+        }
+        span_max(&self.reach, &mut self.levels[0], 1);
+        for k in 1..LEVELS {
+            let (done, rest) = self.levels.split_at_mut(k);
+            span_max(&done[k - 1], &mut rest[0], 1 << k);
         }
     }
 
@@ -178,6 +212,32 @@ impl Horizon {
                 if (b1.div_euclid(PER as i64) - b0.div_euclid(PER as i64))
                     < HORIZON_BINS as i64 =>
             {
+                // The maximum over the horizon bins a..=b (cyclic), from two overlapping spans
+                // of 2^k bins: the same value as a scan (max is exact).
+                let (a, b) = (b0.div_euclid(PER as i64), b1.div_euclid(PER as i64));
+                let len = (b - a + 1) as u32;
+                let k = 31 - len.leading_zeros();
+                let wrap = |i: i64| i.rem_euclid(HORIZON_BINS as i64) as usize;
+                let r = if k == 0 {
+                    self.reach[wrap(a)]
+                } else {
+                    let level = &self.levels[k as usize - 1];
+                    level[wrap(a)].max(level[wrap(b + 1 - (1 << k))])
+                };
+                r.max(-1.0)
+            }
+            _ => self.max_reach,
+        }
+    }
+
+    /// [`reach_over`](Self::reach_over) by a scan of the bins (the definition).
+    #[cfg(test)]
+    fn reach_over_scan(&self, extent: Option<(i64, i64)>) -> f32 {
+        match extent {
+            Some((b0, b1))
+                if (b1.div_euclid(PER as i64) - b0.div_euclid(PER as i64))
+                    < HORIZON_BINS as i64 =>
+            {
                 (b0.div_euclid(PER as i64)..=b1.div_euclid(PER as i64))
                     .map(|b| self.reach[b.rem_euclid(HORIZON_BINS as i64) as usize])
                     .fold(-1.0, f32::max)
@@ -256,5 +316,23 @@ mod tests {
         assert_eq!(h.reach_at(bin_of(-0.1)), -1.0);
         assert_eq!(h.reach_at(bin_of(1.1)), -1.0);
         assert_eq!(h.reach_over(Some((0, 3 * PER as i64))), -1.0);
+    }
+
+    #[test]
+    fn reach_over_equals_the_scan_for_every_bin_range() {
+        let mut h = Horizon::default();
+        let wall = [(10.0, -5.0), (11.0, -5.0), (11.0, 5.0), (10.0, 5.0)];
+        h.add_outline((0.0, 0.0), &wall, true, 100.0);
+        let far = [(-30.0, 20.0), (-29.0, 20.0), (-29.0, 60.0), (-30.0, 60.0)];
+        h.add_outline((0.0, 0.0), &far, true, 100.0);
+        h.set_reach([(0.5, 0.9, 50.0), (2.5, 0.4, 80.0), (-2.9, 0.2, 30.0)].into_iter());
+        let n = ANGULAR_BINS as i64;
+        for b0 in -n - 3..2 * n {
+            for len in 0..n + 3 {
+                let ext = Some((b0, b0 + len));
+                assert_eq!(h.reach_over(ext), h.reach_over_scan(ext), "{ext:?}");
+            }
+        }
+        assert_eq!(h.reach_over(None), h.reach_over_scan(None));
     }
 }

@@ -95,16 +95,34 @@ impl SensingWorld {
     /// Every object the observer `ego`'s cameras have line of sight to (fast path), in a fixed
     /// order: road users in the order given to [`update`](Self::update), then obstacles by index.
     pub fn visibility(&self, ego: &Agent, cfg: &CameraConfig) -> Vec<Visibility> {
-        SCRATCH.with(|s| self.visibility_indexed(ego, cfg, &mut s.borrow_mut()))
+        SCRATCH.with(|s| {
+            let s = &mut *s.borrow_mut();
+            self.visibility_indexed(ego, cfg, s);
+            s.visible.clone()
+        })
     }
 
     /// What `ego`'s cameras detect this tick: each visible object is detected with probability
     /// [`DetectionModel::probability`] (one uniform draw), then reported with noise (four normal
     /// draws, [`NoiseModel::draw`]), in the order of [`visibility`](Self::visibility).
     pub fn sense(&self, ego: &Agent, cfg: &CameraConfig, rng: &mut impl Rng) -> Vec<Detection> {
-        let visible = self.visibility(ego, cfg);
+        SCRATCH.with(|s| {
+            let s = &mut *s.borrow_mut();
+            self.visibility_indexed(ego, cfg, s);
+            self.detect(ego, cfg, &s.visible, rng)
+        })
+    }
+
+    /// The detector's draws on `visible` (see [`sense`](Self::sense)).
+    fn detect(
+        &self,
+        ego: &Agent,
+        cfg: &CameraConfig,
+        visible: &[Visibility],
+        rng: &mut impl Rng,
+    ) -> Vec<Detection> {
         let mut out = Vec::with_capacity(visible.len());
-        for v in visible {
+        for &v in visible {
             let p = cfg.detection.probability(v.distance_m, v.visible_share);
             if rng.gen::<f32>() >= p {
                 continue;

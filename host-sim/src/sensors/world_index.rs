@@ -57,6 +57,22 @@ impl Shape {
     }
 }
 
+/// A road user's outline (four corners, inline) with its bounding circle.
+#[derive(Clone, Copy, Debug)]
+struct AgentShape {
+    corners: [Point; 4],
+    centre: Point,
+    radius: f32,
+}
+
+/// A borrowed outline with its bounding circle (a static's or an agent's).
+#[derive(Clone, Copy)]
+struct ShapeRef<'a> {
+    outline: &'a [Point],
+    centre: Point,
+    radius: f32,
+}
+
 /// A static obstacle: its outline, whether it is detectable, and its oriented box for reports.
 #[derive(Clone, Debug)]
 struct StaticShape {
@@ -144,7 +160,7 @@ pub struct SensingWorld {
     /// The buildings only (for the horizon); item `i` is `statics[i]`, furniture left out.
     building_grid: UniformGrid,
     agents: Vec<Agent>,
-    agent_shapes: Vec<Shape>,
+    agent_shapes: Vec<AgentShape>,
     agent_by_id: HashMap<u32, usize>,
     agent_grid: UniformGrid,
     max_agent_radius: f32,
@@ -161,6 +177,8 @@ pub(super) struct Scratch {
     targets: Vec<ShapeId>,
     cameras: Vec<WorldCamera>,
     index: AngularIndex,
+    /// The result of the last [`SensingWorld::visibility_indexed`].
+    pub(super) visible: Vec<Visibility>,
 }
 
 /// A camera's view in the world frame for one observer: centre direction, half-angle, range.
@@ -293,8 +311,8 @@ impl SensingWorld {
         self.agents.clear();
         self.agents.extend_from_slice(agents);
         self.agent_shapes.clear();
-        self.agent_shapes.extend(agents.iter().map(|a| Shape {
-            outline: agent_corners(a).to_vec(),
+        self.agent_shapes.extend(agents.iter().map(|a| AgentShape {
+            corners: agent_corners(a),
             centre: (a.pose.x, a.pose.y),
             radius: 0.5 * (a.length * a.length + a.width * a.width).sqrt(),
         }));
@@ -303,7 +321,9 @@ impl SensingWorld {
             .iter()
             .map(|s| s.radius)
             .fold(0.0, f32::max);
-        self.agent_by_id = agents.iter().enumerate().map(|(i, a)| (a.id, i)).collect();
+        self.agent_by_id.clear();
+        self.agent_by_id
+            .extend(agents.iter().enumerate().map(|(i, a)| (a.id, i)));
         let centres: Vec<Point> = self.agent_shapes.iter().map(|s| s.centre).collect();
         self.agent_grid = UniformGrid::from_points(GRID_CELL_M, &centres);
     }
@@ -317,15 +337,26 @@ impl SensingWorld {
         if id.0 & OBSTACLE_BIT != 0 {
             &self.statics[(id.0 & !OBSTACLE_BIT) as usize].shape.outline
         } else {
-            &self.agent_shapes[id.0 as usize].outline
+            &self.agent_shapes[id.0 as usize].corners
         }
     }
 
-    fn shape(&self, id: ShapeId) -> &Shape {
+    #[inline]
+    fn shape(&self, id: ShapeId) -> ShapeRef<'_> {
         if id.0 & OBSTACLE_BIT != 0 {
-            &self.statics[(id.0 & !OBSTACLE_BIT) as usize].shape
+            let s = &self.statics[(id.0 & !OBSTACLE_BIT) as usize].shape;
+            ShapeRef {
+                outline: &s.outline,
+                centre: s.centre,
+                radius: s.radius,
+            }
         } else {
-            &self.agent_shapes[id.0 as usize]
+            let s = &self.agent_shapes[id.0 as usize];
+            ShapeRef {
+                outline: &s.corners,
+                centre: s.centre,
+                radius: s.radius,
+            }
         }
     }
 
@@ -341,7 +372,7 @@ impl SensingWorld {
         let sensor = view.sensor;
         let shape = self.shape(target);
         let mut visible = 0u32;
-        for &corner in &shape.outline {
+        for &corner in shape.outline {
             let (dx, dy) = (corner.0 - sensor.0, corner.1 - sensor.1);
             let distance = (dx * dx + dy * dy).sqrt();
             if distance > view.max_range {
@@ -362,13 +393,8 @@ impl SensingWorld {
         })
     }
 
-    /// The fast path behind [`SensingWorld::visibility`].
-    pub(super) fn visibility_indexed(
-        &self,
-        ego: &Agent,
-        cfg: &CameraConfig,
-        s: &mut Scratch,
-    ) -> Vec<Visibility> {
+    /// The fast path behind [`SensingWorld::visibility`]: the result is left in `s.visible`.
+    pub(super) fn visibility_indexed(&self, ego: &Agent, cfg: &CameraConfig, s: &mut Scratch) {
         let view = View::new(ego, cfg, &mut s.cameras);
         let sensor = view.sensor;
         let range = view.max_range;
@@ -401,6 +427,7 @@ impl SensingWorld {
             let (dx, dy) = (centre.0 - sensor.0, centre.1 - sensor.1);
             let dmin = (dx * dx + dy * dy).sqrt() - radius;
             dmin <= range
+                && dmin <= horizon.max_reach
                 && view.may_see(centre, radius)
                 && dmin <= horizon.reach_over(bin_range(circle_extent(sensor, centre, radius)))
         };
@@ -441,15 +468,15 @@ impl SensingWorld {
             .chain(s.near_statics.iter().map(|&i| ShapeId(i | OBSTACLE_BIT)));
         for id in ids {
             let shape = self.shape(id);
-            let dmin = min_distance(sensor, shape.centre, shape.radius, &shape.outline);
-            if dmin > range {
+            let dmin = min_distance(sensor, shape.centre, shape.radius, shape.outline);
+            if dmin > range || dmin > s.index.horizon.max_reach {
                 continue;
             }
             let bins = bin_range(angular_extent(
                 sensor,
                 shape.centre,
                 shape.radius,
-                &shape.outline,
+                shape.outline,
             ));
             if dmin > s.index.horizon.reach_over(bins) {
                 continue; // every ray to or through it is already cut by a building
@@ -469,7 +496,8 @@ impl SensingWorld {
         }
         s.index.rebuild(&mut s.items);
 
-        let mut out = Vec::new();
+        let out = &mut s.visible;
+        out.clear();
         let index = &s.index;
         s.targets.sort_unstable();
         for &id in &s.targets {
@@ -479,7 +507,6 @@ impl SensingWorld {
             };
             out.extend(self.target_visibility(&view, id, truth, blocked));
         }
-        out
     }
 
     fn truth_of(&self, id: ShapeId) -> Truth {
