@@ -7,9 +7,8 @@
 //!
 //! The fast path never tests a ray against everything: per observer, every outline near enough to
 //! matter goes into an *angular index* — 256 bins of the full circle, each listing the outlines
-//! whose angular extent (seen from the sensor, padded) overlaps it, nearest first. A ray is tested
-//! exactly only against the outlines of its own bin, and the scan stops at the first outline
-//! farther than the corner. Since the extent bounds are conservative, the result is the same as
+//! whose angular extent (seen from the sensor, padded) overlaps it. A ray is tested exactly only
+//! against the outlines of its own bin whose distance bound is not beyond the corner. Since the extent bounds are conservative, the result is the same as
 //! the all-pairs test ([`super::SensingWorld::visibility_brute_force`]). Before any bin, a ray
 //! consults the building horizon (`sensors/horizon.rs`), which ends most rays in a town without an exact test.
 
@@ -162,47 +161,64 @@ pub(super) fn bin_range(extent: Option<(f32, f32)>) -> Option<(i64, i64)> {
 pub(super) struct AngularIndex {
     /// Building horizon of the current observer; consulted before any bin.
     pub horizon: Horizon,
-    /// Occluders in ascending `min_distance`.
+    /// Occluders, in the order given to [`rebuild`](Self::rebuild).
     occluders: Vec<Occluder>,
     /// `starts[b]..starts[b + 1]` indexes `entries` for bin `b`.
     starts: Vec<u32>,
-    /// Indices into `occluders`, per bin, ascending (so nearest first).
+    /// Indices into `occluders`, per bin, ascending.
     entries: Vec<u32>,
 }
 
 impl AngularIndex {
-    /// Rebuilds the bins from `(occluder, bin range)` pairs (any order); the horizon is kept.
-    pub fn rebuild(&mut self, items: &mut [(Occluder, Option<(i64, i64)>)]) {
-        items.sort_unstable_by(|a, b| {
-            a.0.min_distance
-                .total_cmp(&b.0.min_distance)
-                .then(a.0.id.cmp(&b.0.id))
-        });
+    /// Rebuilds the bins from `(occluder, bin range)` pairs (any order: [`blocked`](Self::blocked)
+    /// tests every candidate of a bin, so its answer does not depend on it); the horizon is kept.
+    pub fn rebuild(&mut self, items: &[(Occluder, Option<(i64, i64)>)]) {
         self.occluders.clear();
         self.occluders.extend(items.iter().map(|i| i.0));
+        // Each item's bins as at most two contiguous runs of 0..ANGULAR_BINS; counted with a
+        // difference array, then placed item by item (so every bin lists ascending indices).
+        let spans = |ext: &Option<(i64, i64)>| -> [(usize, usize); 2] {
+            match *ext {
+                Some((b0, b1)) if b1 - b0 + 1 < ANGULAR_BINS as i64 => {
+                    let s = b0.rem_euclid(ANGULAR_BINS as i64) as usize;
+                    let e = s + (b1 - b0 + 1).max(0) as usize;
+                    if e <= ANGULAR_BINS {
+                        [(s, e), (0, 0)]
+                    } else {
+                        [(s, ANGULAR_BINS), (0, e - ANGULAR_BINS)]
+                    }
+                }
+                _ => [(0, ANGULAR_BINS), (0, 0)],
+            }
+        };
+        let mut diff = [0i32; ANGULAR_BINS + 1];
+        for (_, ext) in items.iter() {
+            for (s, e) in spans(ext) {
+                if s < e {
+                    diff[s] += 1;
+                    diff[e] -= 1;
+                }
+            }
+        }
         self.starts.clear();
         self.starts.resize(ANGULAR_BINS + 1, 0);
-        let bins = ANGULAR_BINS as i64;
-        let for_each_bin = |ext: &Option<(i64, i64)>, f: &mut dyn FnMut(usize)| match ext {
-            Some((b0, b1)) => (*b0..=*b1).for_each(|b| f(b.rem_euclid(bins) as usize)),
-            None => (0..ANGULAR_BINS).for_each(f),
-        };
-        for (_, ext) in items.iter() {
-            for_each_bin(ext, &mut |b| self.starts[b + 1] += 1);
-        }
+        let (mut count, mut total) = (0i32, 0u32);
         for b in 0..ANGULAR_BINS {
-            self.starts[b + 1] += self.starts[b];
+            count += diff[b];
+            total += count as u32;
+            self.starts[b + 1] = total;
         }
         self.entries.clear();
-        self.entries.resize(self.starts[ANGULAR_BINS] as usize, 0);
+        self.entries.resize(total as usize, 0);
         let mut fill: [u32; ANGULAR_BINS] = [0; ANGULAR_BINS];
         fill.copy_from_slice(&self.starts[..ANGULAR_BINS]);
         for (i, (_, ext)) in items.iter().enumerate() {
-            let entries = &mut self.entries;
-            for_each_bin(ext, &mut |b| {
-                entries[fill[b] as usize] = i as u32;
-                fill[b] += 1;
-            });
+            for (s, e) in spans(ext) {
+                for f in &mut fill[s..e] {
+                    self.entries[*f as usize] = i as u32;
+                    *f += 1;
+                }
+            }
         }
     }
 
@@ -225,7 +241,7 @@ impl AngularIndex {
         for &i in &self.entries[s..e] {
             let occ = self.occluders[i as usize];
             if occ.min_distance > distance {
-                break; // nearest first: nothing farther can cut the segment
+                continue; // wholly farther than the corner: cannot cut the segment
             }
             if occ.id != target && segment_hits_outline(sensor, corner, outline(occ.id)) {
                 return true;
@@ -287,7 +303,7 @@ mod tests {
             min_distance: 3.5,
         };
         let mut index = AngularIndex::default();
-        index.rebuild(&mut [(occ, bin_range(ext))]);
+        index.rebuild(&[(occ, bin_range(ext))]);
         let get = |id: ShapeId| outlines[id.0 as usize].as_slice();
         assert!(index.blocked((0.0, 0.0), (10.0, 0.0), 0.0, 10.0, ShapeId(7), get));
         // Same ray, but the wall is the target itself.

@@ -494,7 +494,7 @@ impl SensingWorld {
                 s.targets.push(id);
             }
         }
-        s.index.rebuild(&mut s.items);
+        s.index.rebuild(&s.items);
 
         let out = &mut s.visible;
         out.clear();
