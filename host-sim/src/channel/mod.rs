@@ -155,6 +155,9 @@ pub struct TickOutcome {
     /// Every (transmission, receiver within range) pair, ordered by transmission index, then by
     /// the receiver's position in the stations slice.
     pub deliveries: Vec<Delivery>,
+    /// Per transmission, where its deliveries start in `deliveries`, and finally their total:
+    /// transmission `k`'s are `deliveries[starts[k]..starts[k + 1]]`.
+    pub starts: Vec<usize>,
     /// Per station, in the order of the stations slice.
     pub loads: Vec<ReceiverLoad>,
     /// `s`, bits: the mean CPM size this tick (or the mean message size without CPMs; 0 if silent).
@@ -293,7 +296,14 @@ impl Channel {
             distance_m: 0.0,
             delivered: false,
         };
-        let total: usize = tx_slot.iter().map(|&k| in_range[k as usize].len()).sum();
+        out.starts.clear();
+        out.starts.reserve(transmissions.len() + 1);
+        let mut total = 0;
+        for &k in &tx_slot {
+            out.starts.push(total);
+            total += in_range[k as usize].len();
+        }
+        out.starts.push(total);
         out.deliveries.clear();
         out.deliveries.resize(total, blank);
         let mut slices: Vec<&mut [Delivery]> = Vec::with_capacity(transmissions.len());

@@ -25,9 +25,11 @@ impl BitMatrix {
         }
     }
 
-    fn set(&mut self, row: usize, column: usize) {
+    /// Sets the bit if `on` (without a branch on `on`: reception outcomes are coin flips).
+    #[inline]
+    fn set_if(&mut self, row: usize, column: usize, on: bool) {
         if let Some(word) = self.words.get_mut(row * self.words_per_row + column / 64) {
-            *word |= 1 << (column % 64);
+            *word |= u64::from(on) << (column % 64);
         }
     }
 
@@ -91,9 +93,9 @@ impl TickHistory {
             .fold(
                 || BitMatrix::new(n, input.agents.len()),
                 |mut known, chunk| {
-                    for (rx, r) in delivered(chunk, stations) {
+                    for (rx, r) in at_stations(chunk, stations) {
                         for &a in cpm_agents.get(r.index).into_iter().flatten() {
-                            known.set(rx, a);
+                            known.set_if(rx, a, r.delivered);
                         }
                     }
                     known
@@ -107,9 +109,9 @@ impl TickHistory {
             .fold(
                 || BitMatrix::new(n, n),
                 |mut heard, chunk| {
-                    for (rx, r) in delivered(chunk, stations) {
+                    for (rx, r) in at_stations(chunk, stations) {
                         if let Some(tx) = stations.get(r.sender) {
-                            heard.set(rx, tx);
+                            heard.set_if(rx, tx, r.delivered);
                         }
                     }
                     heard
@@ -152,13 +154,13 @@ impl TickHistory {
     }
 }
 
-/// The delivered receptions of `chunk` with their receiver's station index.
-fn delivered<'r>(
+/// The receptions of `chunk` at connected vehicles of the tick, with the receiver's station
+/// index; delivered or not (the callers set bits only for delivered ones, without branching).
+fn at_stations<'r>(
     chunk: &'r [Reception],
     stations: &'r IdIndex,
 ) -> impl Iterator<Item = (usize, &'r Reception)> + 'r {
     chunk
         .iter()
-        .filter(|r| r.delivered)
         .filter_map(|r| stations.get(r.receiver).map(|rx| (rx, r)))
 }

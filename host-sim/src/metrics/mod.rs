@@ -278,10 +278,8 @@ impl Metrics {
             if let Some(bin) = self.bin(r.distance_m) {
                 row.cpm_receptions += 1;
                 self.bins_attempted[bin] += 1;
-                if r.delivered {
-                    row.cpm_delivered += 1;
-                    self.bins_delivered[bin] += 1;
-                }
+                row.cpm_delivered += u64::from(r.delivered);
+                self.bins_delivered[bin] += u64::from(r.delivered);
             }
         }
         for r in input.bsm_receptions {

@@ -28,7 +28,7 @@ use civs_firmware::congestion;
 use civs_firmware::messages::{Bsm, Cpm};
 use rayon::prelude::*;
 
-use crate::channel::{Channel, Delivery, MessageKind, Station, TickOutcome, Transmission};
+use crate::channel::{Channel, MessageKind, Station, TickOutcome, Transmission};
 use crate::config::RunConfig;
 use crate::metrics::ids::IdMap;
 use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
@@ -225,7 +225,7 @@ impl<'a> Simulation<'a> {
         self.stages.channel += lap(&mut clock);
 
         let (cpm_receptions, bsm_receptions) =
-            self.deliver(t, &connected, &decided, &outgoing, &outcome.deliveries);
+            self.deliver(t, &connected, &decided, &outgoing, &outcome);
         let vehicle_ticks: Vec<VehicleTick> = connected
             .iter()
             .zip(&decided)
@@ -355,7 +355,7 @@ impl<'a> Simulation<'a> {
         connected: &[&Agent],
         decided: &[Decided],
         outgoing: &Outgoing,
-        deliveries: &[Delivery],
+        outcome: &TickOutcome,
     ) -> (Vec<Reception>, Vec<Reception>) {
         for v in &mut self.vehicles {
             v.bsms.clear();
@@ -371,10 +371,14 @@ impl<'a> Simulation<'a> {
             .iter()
             .map(|v| v.protocol.reads_received_messages())
             .collect();
-        // The deliveries come grouped by transmission, in transmission order.
-        for group in deliveries.chunk_by(|a, b| a.tx_index == b.tx_index) {
-            let tx_index = group[0].tx_index;
-            let Some(message) = outgoing.tx.get(tx_index) else {
+        let any_reads = reads.iter().any(|&r| r);
+        let starts = &outcome.starts;
+        for (tx_index, message) in outgoing.tx.iter().enumerate() {
+            let (Some(&start), Some(&end)) = (starts.get(tx_index), starts.get(tx_index + 1))
+            else {
+                break;
+            };
+            let Some(group) = outcome.deliveries.get(start..end) else {
                 continue;
             };
             let cpm_index = outgoing.tx_cpm.get(tx_index).copied().flatten();
@@ -382,22 +386,42 @@ impl<'a> Simulation<'a> {
                 MessageKind::Cpm => &mut cpm_receptions,
                 MessageKind::Bsm => &mut bsm_receptions,
             };
+            let sender = message.sender;
+            let bits = u64::from(message.bits);
+            if !any_reads {
+                // One pass: the reception, and ψ's bits without a branch on the (coin-flip)
+                // outcome.
+                receptions.extend(group.iter().map(|delivery| {
+                    let counts = delivery.delivered && delivery.receiver != sender;
+                    // The stations given to the channel are the connected vehicles, in order.
+                    self.vehicles[delivery.station as usize].received_bits +=
+                        bits * u64::from(counts);
+                    Reception {
+                        index: cpm_index.unwrap_or(0),
+                        sender,
+                        receiver: delivery.receiver,
+                        distance_m: delivery.distance_m,
+                        delivered: delivery.delivered,
+                    }
+                }));
+                continue;
+            }
             receptions.extend(group.iter().map(|delivery| Reception {
                 index: cpm_index.unwrap_or(0),
-                sender: message.sender,
+                sender,
                 receiver: delivery.receiver,
                 distance_m: delivery.distance_m,
                 delivered: delivery.delivered,
             }));
             let from = outgoing.tx_from[tx_index];
             for delivery in group {
-                if !delivery.delivered || delivery.receiver == message.sender {
+                if !delivery.delivered || delivery.receiver == sender {
                     continue;
                 }
                 // The stations given to the channel are the connected vehicles, in order.
                 let rx = delivery.station as usize;
                 let receiver = &mut self.vehicles[rx];
-                receiver.received_bits += u64::from(message.bits);
+                receiver.received_bits += bits;
                 if reads[rx] {
                     match message.kind {
                         MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
