@@ -93,9 +93,16 @@ impl TickHistory {
             .fold(
                 || BitMatrix::new(n, input.agents.len()),
                 |mut known, chunk| {
+                    // The delivered ones first, compacted without branching on the outcome.
+                    let mut kept = vec![(0usize, 0usize); chunk.len()];
+                    let mut n = 0;
                     for (rx, r) in at_stations(chunk, stations) {
-                        for &a in cpm_agents.get(r.index).into_iter().flatten() {
-                            known.set_if(rx, a, r.delivered);
+                        kept[n] = (rx, r.index);
+                        n += usize::from(r.delivered);
+                    }
+                    for &(rx, index) in &kept[..n] {
+                        for &a in cpm_agents.get(index).into_iter().flatten() {
+                            known.set_if(rx, a, true);
                         }
                     }
                     known

@@ -46,7 +46,7 @@ use serde::{Deserialize, Serialize};
 pub use summary::{AgeOfInformation, DistanceBin, MetricsSummary};
 
 use history::TickHistory;
-use ids::IdMap;
+use ids::IdIndex;
 
 use crate::world::{Agent, AgentKind};
 
@@ -336,7 +336,6 @@ impl Metrics {
 
     /// Every connected vehicle against the ground truth within the evaluation radius.
     fn evaluate(&self, input: &TickInput<'_>) -> Vec<VehicleCounts> {
-        let by_id: IdMap<u32, &Agent> = input.agents.iter().map(|a| (a.id, a)).collect();
         let r2 = self.config.eval_radius_m * self.config.eval_radius_m;
         let t = input.tick;
         let window = self.aoi.len();
@@ -367,17 +366,31 @@ impl Metrics {
                     .collect(),
             })
             .collect();
+        // This tick's agents: positions and ids in one compact array, and each agent's column
+        // in an id-indexed bit set of the ego's own detections.
+        let current = IdIndex::new(input.agents.iter().map(|a| a.id));
+        let own_column: Vec<u32> = input
+            .agents
+            .iter()
+            .map(|a| column(current.get(a.id)))
+            .collect();
+        let spots: Vec<(f32, f32, u32)> = input
+            .agents
+            .iter()
+            .map(|a| (a.pose.x, a.pose.y, a.id))
+            .collect();
+        let words = input.agents.len().div_ceil(64);
         input
             .vehicles
             .par_iter()
             .map_init(
                 || (Vec::new(), Vec::new()),
-                |(past, detected), v| {
+                |(past, detected): &mut (Vec<_>, Vec<u64>), v| {
                     let mut c = VehicleCounts {
                         aoi: vec![0; window],
                         ..VehicleCounts::default()
                     };
-                    let Some(ego) = by_id.get(&v.id) else {
+                    let Some(ego) = current.get(v.id).map(|i| &input.agents[i]) else {
                         return c;
                     };
                     // The window ticks the ego was present in, with its row, newest first.
@@ -387,16 +400,24 @@ impl Metrics {
                             .iter()
                             .filter_map(|w| w.history.index_of(v.id).map(|row| (w, row))),
                     );
+                    // Its own detections as a bit set by agent column (ids not among the agents
+                    // match none, as `contains` would).
                     detected.clear();
-                    detected.extend_from_slice(&v.detected);
-                    detected.sort_unstable();
-                    for (ai, a) in input.agents.iter().enumerate() {
-                        let (dx, dy) = (a.pose.x - ego.pose.x, a.pose.y - ego.pose.y);
-                        if a.id == v.id || dx * dx + dy * dy > r2 {
+                    detected.resize(words, 0);
+                    for &id in &v.detected {
+                        if let Some(i) = current.get(id) {
+                            detected[i / 64] |= 1 << (i % 64);
+                        }
+                    }
+                    let (ex, ey) = (ego.pose.x, ego.pose.y);
+                    for (ai, &(x, y, id)) in spots.iter().enumerate() {
+                        let (dx, dy) = (x - ex, y - ey);
+                        if id == v.id || dx * dx + dy * dy > r2 {
                             continue;
                         }
                         c.truth += 1;
-                        let local = detected.binary_search(&a.id).is_ok();
+                        let own = own_column[ai] as usize;
+                        let local = detected[own / 64] & (1 << (own % 64)) != 0;
                         // The newest CPM within the window reporting the agent.
                         let cpm_age = past
                             .iter()
