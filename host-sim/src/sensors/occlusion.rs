@@ -7,8 +7,9 @@
 //!
 //! The fast path never tests a ray against everything: per observer, every outline near enough to
 //! matter goes into an *angular index* — 256 bins of the full circle, each listing the outlines
-//! whose angular extent (seen from the sensor, padded) overlaps it. A ray is tested exactly only
-//! against the outlines of its own bin whose distance bound is not beyond the corner. Since the extent bounds are conservative, the result is the same as
+//! whose angular extent (seen from the sensor, padded) overlaps it, nearest first. A ray is tested
+//! exactly only against the outlines of its own bin, and the scan stops at the first outline
+//! farther than the corner. Since the extent bounds are conservative, the result is the same as
 //! the all-pairs test ([`super::SensingWorld::visibility_brute_force`]). Before any bin, a ray
 //! consults the building horizon (`sensors/horizon.rs`), which ends most rays in a town without an exact test.
 
@@ -161,20 +162,32 @@ pub(super) fn bin_range(extent: Option<(f32, f32)>) -> Option<(i64, i64)> {
 pub(super) struct AngularIndex {
     /// Building horizon of the current observer; consulted before any bin.
     pub horizon: Horizon,
-    /// Occluders, in the order given to [`rebuild`](Self::rebuild).
+    /// Occluders in ascending `min_distance` (ties by input order).
     occluders: Vec<Occluder>,
+    /// Sort keys of `rebuild`: `min_distance` in total order, above the input index.
+    order: Vec<u64>,
     /// `starts[b]..starts[b + 1]` indexes `entries` for bin `b`.
     starts: Vec<u32>,
-    /// Indices into `occluders`, per bin, ascending.
+    /// Indices into `occluders`, per bin, ascending (so nearest first).
     entries: Vec<u32>,
 }
 
 impl AngularIndex {
-    /// Rebuilds the bins from `(occluder, bin range)` pairs (any order: [`blocked`](Self::blocked)
-    /// tests every candidate of a bin, so its answer does not depend on it); the horizon is kept.
+    /// Rebuilds the bins from `(occluder, bin range)` pairs (any order); the horizon is kept.
     pub fn rebuild(&mut self, items: &[(Occluder, Option<(i64, i64)>)]) {
+        // Nearest first, so a ray's scan stops at the first occluder beyond its corner. The keys
+        // sort as `f32::total_cmp`, then by input index: plain integers, cheap to sort.
+        self.order.clear();
+        self.order
+            .extend(items.iter().enumerate().map(|(i, (occ, _))| {
+                let bits = occ.min_distance.to_bits();
+                let total = bits ^ ((((bits as i32) >> 31) as u32) >> 1) ^ 0x8000_0000;
+                (u64::from(total) << 32) | i as u64
+            }));
+        self.order.sort_unstable();
         self.occluders.clear();
-        self.occluders.extend(items.iter().map(|i| i.0));
+        self.occluders
+            .extend(self.order.iter().map(|&k| items[k as u32 as usize].0));
         // Each item's bins as at most two contiguous runs of 0..ANGULAR_BINS; counted with a
         // difference array, then placed item by item (so every bin lists ascending indices).
         let spans = |ext: &Option<(i64, i64)>| -> [(usize, usize); 2] {
@@ -192,7 +205,8 @@ impl AngularIndex {
             }
         };
         let mut diff = [0i32; ANGULAR_BINS + 1];
-        for (_, ext) in items.iter() {
+        for &k in &self.order {
+            let ext = &items[k as u32 as usize].1;
             for (s, e) in spans(ext) {
                 if s < e {
                     diff[s] += 1;
@@ -212,7 +226,8 @@ impl AngularIndex {
         self.entries.resize(total as usize, 0);
         let mut fill: [u32; ANGULAR_BINS] = [0; ANGULAR_BINS];
         fill.copy_from_slice(&self.starts[..ANGULAR_BINS]);
-        for (i, (_, ext)) in items.iter().enumerate() {
+        for (i, &k) in self.order.iter().enumerate() {
+            let ext = &items[k as u32 as usize].1;
             for (s, e) in spans(ext) {
                 for f in &mut fill[s..e] {
                     self.entries[*f as usize] = i as u32;
@@ -241,7 +256,7 @@ impl AngularIndex {
         for &i in &self.entries[s..e] {
             let occ = self.occluders[i as usize];
             if occ.min_distance > distance {
-                continue; // wholly farther than the corner: cannot cut the segment
+                break; // nearest first: nothing farther can cut the segment
             }
             if occ.id != target && segment_hits_outline(sensor, corner, outline(occ.id)) {
                 return true;
