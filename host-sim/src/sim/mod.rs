@@ -28,7 +28,7 @@ use civs_firmware::congestion;
 use civs_firmware::messages::{Bsm, Cpm};
 use rayon::prelude::*;
 
-use crate::channel::{Channel, MessageKind, Station, TickOutcome, Transmission};
+use crate::channel::{Channel, Delivery, MessageKind, Station, TickOutcome, Transmission};
 use crate::config::RunConfig;
 use crate::metrics::ids::IdMap;
 use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
@@ -371,7 +371,10 @@ impl<'a> Simulation<'a> {
             .iter()
             .map(|v| v.protocol.reads_received_messages())
             .collect();
-        let any_reads = reads.iter().any(|&r| r);
+        if !reads.iter().any(|&r| r) {
+            self.deliver_counts(outgoing, outcome, &mut cpm_receptions, &mut bsm_receptions);
+            return (cpm_receptions, bsm_receptions);
+        }
         let starts = &outcome.starts;
         for (tx_index, message) in outgoing.tx.iter().enumerate() {
             let (Some(&start), Some(&end)) = (starts.get(tx_index), starts.get(tx_index + 1))
@@ -388,24 +391,6 @@ impl<'a> Simulation<'a> {
             };
             let sender = message.sender;
             let bits = u64::from(message.bits);
-            if !any_reads {
-                // One pass: the reception, and ψ's bits without a branch on the (coin-flip)
-                // outcome.
-                receptions.extend(group.iter().map(|delivery| {
-                    let counts = delivery.delivered && delivery.receiver != sender;
-                    // The stations given to the channel are the connected vehicles, in order.
-                    self.vehicles[delivery.station as usize].received_bits +=
-                        bits * u64::from(counts);
-                    Reception {
-                        index: cpm_index.unwrap_or(0),
-                        sender,
-                        receiver: delivery.receiver,
-                        distance_m: delivery.distance_m,
-                        delivered: delivery.delivered,
-                    }
-                }));
-                continue;
-            }
             receptions.extend(group.iter().map(|delivery| Reception {
                 index: cpm_index.unwrap_or(0),
                 sender,
@@ -435,6 +420,94 @@ impl<'a> Simulation<'a> {
             }
         }
         (cpm_receptions, bsm_receptions)
+    }
+
+    /// [`deliver`](Self::deliver) when no protocol reads its messages: only the receptions and
+    /// the bits for ψ, in parallel over transmissions (each fills its own slice of the receptions;
+    /// the bits are integer sums, so the split does not matter).
+    fn deliver_counts(
+        &mut self,
+        outgoing: &Outgoing,
+        outcome: &TickOutcome,
+        cpm_receptions: &mut Vec<Reception>,
+        bsm_receptions: &mut Vec<Reception>,
+    ) {
+        let starts = &outcome.starts;
+        let groups: Vec<&[Delivery]> = (0..outgoing.tx.len())
+            .map_while(|k| {
+                let (start, end) = (*starts.get(k)?, *starts.get(k + 1)?);
+                Some(outcome.deliveries.get(start..end).unwrap_or(&[]))
+            })
+            .collect();
+        let (mut cpm_total, mut bsm_total) = (0, 0);
+        for (message, group) in outgoing.tx.iter().zip(&groups) {
+            match message.kind {
+                MessageKind::Cpm => cpm_total += group.len(),
+                MessageKind::Bsm => bsm_total += group.len(),
+            }
+        }
+        let blank = Reception {
+            index: 0,
+            sender: 0,
+            receiver: 0,
+            distance_m: 0.0,
+            delivered: false,
+        };
+        cpm_receptions.resize(cpm_total, blank);
+        bsm_receptions.resize(bsm_total, blank);
+        let (mut cpm_rest, mut bsm_rest) =
+            (cpm_receptions.as_mut_slice(), bsm_receptions.as_mut_slice());
+        let mut jobs = Vec::with_capacity(groups.len());
+        for (tx_index, group) in groups.iter().enumerate() {
+            let message = &outgoing.tx[tx_index];
+            let rest = match message.kind {
+                MessageKind::Cpm => &mut cpm_rest,
+                MessageKind::Bsm => &mut bsm_rest,
+            };
+            let (head, tail) = std::mem::take(rest).split_at_mut(group.len());
+            *rest = tail;
+            jobs.push((tx_index, *group, head));
+        }
+        let n = self.vehicles.len();
+        let bits = jobs
+            .into_par_iter()
+            .with_min_len(16)
+            .fold(
+                || vec![0u64; n],
+                |mut bits, (tx_index, group, out)| {
+                    let message = &outgoing.tx[tx_index];
+                    let index = outgoing.tx_cpm[tx_index].unwrap_or(0);
+                    let (sender, size) = (message.sender, u64::from(message.bits));
+                    for (r, delivery) in out.iter_mut().zip(group) {
+                        *r = Reception {
+                            index,
+                            sender,
+                            receiver: delivery.receiver,
+                            distance_m: delivery.distance_m,
+                            delivered: delivery.delivered,
+                        };
+                        // No branch on the (coin-flip) outcome. The stations given to the
+                        // channel are the connected vehicles, in order.
+                        let counts = delivery.delivered && delivery.receiver != sender;
+                        if let Some(b) = bits.get_mut(delivery.station as usize) {
+                            *b += size * u64::from(counts);
+                        }
+                    }
+                    bits
+                },
+            )
+            .reduce(
+                || vec![0u64; n],
+                |mut a, b| {
+                    for (x, y) in a.iter_mut().zip(&b) {
+                        *x += y;
+                    }
+                    a
+                },
+            );
+        for (v, b) in self.vehicles.iter_mut().zip(bits) {
+            v.received_bits = b;
+        }
     }
 
     /// Make `self.vehicles` line up with this tick's connected vehicles: keep the state of those
