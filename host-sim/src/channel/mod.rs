@@ -3,8 +3,9 @@
 //!
 //! `p = exp(−λ·s / (γ·τ))`                                                    (paper, Eq. 1)
 //!
-//! * `λ` — the number of distinct stations transmitting anything this tick within the interference
-//!   distance of the receiver (the receiver itself not counted: it does not interfere with itself);
+//! * `λ` — the number of distinct stations transmitting this tick within the interference distance
+//!   of the receiver (the receiver itself not counted: it does not interfere with itself): those
+//!   sending a CPM, or those sending anything, as [`ChannelConfig::lambda`] says;
 //! * `s` — the mean CPM size over all CPMs sent this tick, bits; in a tick without any CPM, the
 //!   mean size of all messages sent (the BSMs), so BSM-only traffic still loads the channel; 0 in
 //!   a silent tick;
@@ -39,6 +40,20 @@ pub struct ChannelConfig {
     pub gamma_bps: f64,
     /// Tick τ, seconds (paper: 100 ms).
     pub tau_s: f64,
+    /// Who counts in λ: `"cpm-senders"` (the stations sending a CPM this tick: `λ·s` is then the
+    /// CPM bits on air around the receiver) or `"all-senders"` (every station sending anything,
+    /// BSM-only ones included).
+    pub lambda: LambdaCount,
+}
+
+/// Which transmitters Eq. 1's λ counts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LambdaCount {
+    /// Stations that send a CPM this tick.
+    CpmSenders,
+    /// Stations that send any message this tick.
+    AllSenders,
 }
 
 impl Default for ChannelConfig {
@@ -48,6 +63,7 @@ impl Default for ChannelConfig {
             interference_m: 500.0,
             gamma_bps: 6.0e6,
             tau_s: 0.1,
+            lambda: LambdaCount::AllSenders,
         }
     }
 }
@@ -251,14 +267,30 @@ impl Channel {
             })
             .collect();
 
-        // λ per station: distinct senders within the interference distance, itself excluded.
-        let senders = Neighbourhood::new(&sender_points);
+        // λ per station: distinct senders (of a CPM, or of anything: `cfg.lambda`) within the
+        // interference distance, itself excluded.
+        let (mut cpm_points, mut cpm_ids) = (Vec::new(), Vec::new());
+        let (lambda_points, lambda_ids): (&[Point], &[u32]) = match cfg.lambda {
+            LambdaCount::AllSenders => (&sender_points, &sender_ids),
+            LambdaCount::CpmSenders => {
+                let mut seen = vec![false; sender_ids.len()];
+                for (t, &slot) in transmissions.iter().zip(&tx_slot) {
+                    if t.kind == MessageKind::Cpm && !seen[slot as usize] {
+                        seen[slot as usize] = true;
+                        cpm_points.push(sender_points[slot as usize]);
+                        cpm_ids.push(sender_ids[slot as usize]);
+                    }
+                }
+                (&cpm_points, &cpm_ids)
+            }
+        };
+        let senders = Neighbourhood::new(lambda_points);
         out.loads.clear();
         out.loads
             .par_extend(stations.par_iter().map_init(Vec::new, |scratch, st| {
                 let mut transmitters = 0u32;
                 senders.for_each_within(st.position, cfg.interference_m, scratch, |i, _| {
-                    transmitters += u32::from(sender_ids[i as usize] != st.id);
+                    transmitters += u32::from(lambda_ids[i as usize] != st.id);
                 });
                 let load = load_term(transmitters, s, cfg);
                 ReceiverLoad {
