@@ -141,13 +141,25 @@ impl Horizon {
             return;
         }
         let mut prev = outline[n - 1];
+        // The direction of the shared vertex, when the previous edge computed it.
+        let mut shared = None;
         for &next in outline {
-            self.add_edge(sensor, prev, next, counter_clockwise, range);
+            shared = self.add_edge(sensor, prev, next, counter_clockwise, range, shared);
             prev = next;
         }
     }
 
-    fn add_edge(&mut self, sensor: Point, a: Point, b: Point, ccw: bool, range: f32) {
+    /// Lowers the horizon with edge `a`–`b`; `alpha_a` is the direction of `a` if already known
+    /// (the same value [`fast_atan2`] gives). Returns the direction of `b` if it computed it.
+    fn add_edge(
+        &mut self,
+        sensor: Point,
+        a: Point,
+        b: Point,
+        ccw: bool,
+        range: f32,
+        alpha_a: Option<f32>,
+    ) -> Option<f32> {
         let a = (a.0 - sensor.0, a.1 - sensor.1);
         let b = (b.0 - sensor.0, b.1 - sensor.1);
         let e = (b.0 - a.0, b.1 - a.1);
@@ -157,12 +169,13 @@ impl Horizon {
         let facing = if ccw { cross_ae < 0.0 } else { cross_ae > 0.0 };
         // Perpendicular distance to the edge's line: skip edges wholly out of range.
         if !facing || len <= 0.0 || (cross_ae / len).abs() > range {
-            return;
+            return None;
         }
-        let alpha_a = fast_atan2(a.1, a.0);
-        let sweep = wrap_angle(fast_atan2(b.1, b.0) - alpha_a);
+        let alpha_a = alpha_a.unwrap_or_else(|| fast_atan2(a.1, a.0));
+        let alpha_b = fast_atan2(b.1, b.0);
+        let sweep = wrap_angle(alpha_b - alpha_a);
         if sweep.abs() >= PI - 1e-3 {
-            return; // passes (almost) through the sensor
+            return Some(alpha_b); // passes (almost) through the sensor
         }
         let (lo, hi) = if sweep >= 0.0 {
             (alpha_a, alpha_a + sweep)
@@ -175,7 +188,7 @@ impl Horizon {
         let k0 = ceil_i64((lo + PI) / width);
         let k1 = floor_i64((hi + PI) / width) - 1;
         if k1 < k0 {
-            return;
+            return Some(alpha_b);
         }
         let dirs = boundary_directions();
         // Ray u crosses the edge's line at t = cross(a, e) / cross(u, e).
@@ -202,6 +215,7 @@ impl Horizon {
             }
             r_prev = r_next;
         }
+        Some(alpha_b)
     }
 
     /// The farthest [`reach`](Self::reach) over the bins of an extent (`None` = every bin),

@@ -424,11 +424,13 @@ impl SensingWorld {
         let cell_survives = |lo: Point, hi: Point, pad: f32| {
             let centre = ((lo.0 + hi.0) * 0.5, (lo.1 + hi.1) * 0.5);
             let radius = 0.5 * ((hi.0 - lo.0).powi(2) + (hi.1 - lo.1).powi(2)).sqrt() + pad;
+            // The half-plane test first: it needs no square root.
+            if !view.may_see(centre, radius) {
+                return false;
+            }
             let (dx, dy) = (centre.0 - sensor.0, centre.1 - sensor.1);
             let dmin = (dx * dx + dy * dy).sqrt() - radius;
             dmin <= range
-                && dmin <= horizon.max_reach
-                && view.may_see(centre, radius)
                 && dmin <= horizon.reach_over(bin_range(circle_extent(sensor, centre, radius)))
         };
         s.stamps.next_pass(self.statics.len());
@@ -469,7 +471,7 @@ impl SensingWorld {
         for id in ids {
             let shape = self.shape(id);
             let dmin = min_distance(sensor, shape.centre, shape.radius, shape.outline);
-            if dmin > range || dmin > s.index.horizon.max_reach {
+            if dmin > range {
                 continue;
             }
             let bins = bin_range(angular_extent(
