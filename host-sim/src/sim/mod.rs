@@ -364,8 +364,6 @@ impl<'a> Simulation<'a> {
         }
         // Reused across ticks: tens of thousands of receptions a tick in dense traffic.
         let (mut cpm_receptions, mut bsm_receptions) = std::mem::take(&mut self.reception_buffers);
-        cpm_receptions.clear();
-        bsm_receptions.clear();
         let reads: Vec<bool> = self
             .vehicles
             .iter()
@@ -375,6 +373,8 @@ impl<'a> Simulation<'a> {
             self.deliver_counts(outgoing, outcome, &mut cpm_receptions, &mut bsm_receptions);
             return (cpm_receptions, bsm_receptions);
         }
+        cpm_receptions.clear();
+        bsm_receptions.clear();
         let starts = &outcome.starts;
         for (tx_index, message) in outgoing.tx.iter().enumerate() {
             let (Some(&start), Some(&end)) = (starts.get(tx_index), starts.get(tx_index + 1))
@@ -453,7 +453,10 @@ impl<'a> Simulation<'a> {
             distance_m: 0.0,
             delivered: false,
         };
+        // Every element is overwritten below: last tick's stay in place of a fresh fill.
+        cpm_receptions.truncate(cpm_total);
         cpm_receptions.resize(cpm_total, blank);
+        bsm_receptions.truncate(bsm_total);
         bsm_receptions.resize(bsm_total, blank);
         let (mut cpm_rest, mut bsm_rest) =
             (cpm_receptions.as_mut_slice(), bsm_receptions.as_mut_slice());
