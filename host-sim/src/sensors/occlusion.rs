@@ -217,10 +217,10 @@ impl AngularIndex {
         self.starts.clear();
         self.starts.resize(ANGULAR_BINS + 1, 0);
         let (mut count, mut total) = (0i32, 0u32);
-        for b in 0..ANGULAR_BINS {
-            count += diff[b];
+        for (start, &d) in self.starts[1..].iter_mut().zip(&diff[..ANGULAR_BINS]) {
+            count += d;
             total += count as u32;
-            self.starts[b + 1] = total;
+            *start = total;
         }
         self.entries.clear();
         self.entries.resize(total as usize, 0);
