@@ -336,7 +336,8 @@ impl Channel {
             total += in_range[k as usize].len();
         }
         out.starts.push(total);
-        out.deliveries.clear();
+        // Every element is overwritten below: last tick's stay in place of a fresh fill.
+        out.deliveries.truncate(total);
         out.deliveries.resize(total, blank);
         let mut slices: Vec<&mut [Delivery]> = Vec::with_capacity(transmissions.len());
         let mut rest = out.deliveries.as_mut_slice();
