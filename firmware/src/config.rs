@@ -63,8 +63,10 @@ pub struct ObuConfig {
     pub cpm_header_bytes: u32,
     /// Bytes per perceived object in a CPM.
     pub cpm_object_bytes: u32,
-    /// Bytes of the sensor-information container, sent once a second.
+    /// Bytes per sensor description in the sensor-information container, sent once a second.
     pub cpm_sensor_info_bytes: u32,
+    /// Sensor descriptions in that container (the three roof cameras).
+    pub cpm_sensor_descriptions: u32,
 }
 
 impl ObuConfig {
@@ -80,6 +82,7 @@ impl ObuConfig {
         cpm_header_bytes: 121,
         cpm_object_bytes: 35,
         cpm_sensor_info_bytes: 35,
+        cpm_sensor_descriptions: 3,
     };
 }
 

@@ -98,6 +98,7 @@ fn cpm_bytes(config: &ObuConfig, cpm: &Cpm) -> u64 {
     let objects = cpm.objects.len() as u64;
     let sensor = if cpm.sensor_info {
         u64::from(config.cpm_sensor_info_bytes)
+            .saturating_mul(config.cpm_sensor_descriptions.into())
     } else {
         0
     };

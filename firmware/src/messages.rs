@@ -137,15 +137,20 @@ pub struct Cpm {
 }
 
 impl Cpm {
-    /// Size on air, bytes: header + per object (+ sensor information), `DESIGN.md` §1.
+    /// Size on air, bytes: header + per object (+ per sensor description, once a second),
+    /// `DESIGN.md` §1. Saturates rather than overflows for absurd configured sizes.
     pub fn size_bytes(&self, config: &ObuConfig) -> u32 {
         let objects = self.objects.len() as u32;
-        config.cpm_header_bytes
-            + objects * config.cpm_object_bytes
-            + if self.sensor_info {
-                config.cpm_sensor_info_bytes
-            } else {
-                0
-            }
+        let sensors = if self.sensor_info {
+            config
+                .cpm_sensor_descriptions
+                .saturating_mul(config.cpm_sensor_info_bytes)
+        } else {
+            0
+        };
+        config
+            .cpm_header_bytes
+            .saturating_add(objects.saturating_mul(config.cpm_object_bytes))
+            .saturating_add(sensors)
     }
 }

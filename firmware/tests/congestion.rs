@@ -66,11 +66,16 @@ fn mixed_traffic_at_and_below_the_last_threshold() {
 }
 
 #[test]
-fn sensor_information_adds_35_bytes() {
+fn sensor_information_adds_35_bytes_per_camera() {
     let mut c = cpm(2, 0.0, 0.0, 0.0, &[car(1.0, 0.0)]);
     assert_eq!(received_bits(&C, EGO, &[], &[c.clone()]), (121 + 35) * 8);
     c.sensor_info = true;
-    assert_eq!(received_bits(&C, EGO, &[], &[c]), (121 + 35 + 35) * 8);
+    // Three roof cameras, 35 bytes each.
+    assert_eq!(
+        received_bits(&C, EGO, &[], &[c.clone()]),
+        (121 + 35 + 3 * 35) * 8
+    );
+    assert_eq!(c.size_bytes(&C), 121 + 35 + 3 * 35);
 }
 
 #[test]

@@ -70,10 +70,10 @@ fn sensor_information_once_a_second() {
         .filter(|&t| assemble_cpm(&inputs(t, &[])).sensor_info)
         .collect();
     assert_eq!(with, [0, 10, 20, 30]);
-    // Header + sensor information, no objects.
+    // Header + sensor information (3 cameras × 35 B), no objects: 121 + 105.
     assert_eq!(
         assemble_cpm(&inputs(10, &[])).size_bytes(&ObuConfig::PAPER),
-        156
+        226
     );
 }
 
