@@ -68,10 +68,11 @@ fn light_load_delivers_almost_everything_heavy_load_almost_nothing() {
             position: (50.0, 0.0),
         },
     ];
+    // A CPM sender, so that it counts in λ whichever `channel.lambda` is chosen.
     let light = [Transmission {
         sender: 1,
         position: (50.0, 0.0),
-        kind: MessageKind::Bsm,
+        kind: MessageKind::Cpm,
         bits: 2400,
     }];
     // p = exp(−2400/600000) = 0.996: over 1000 ticks expect 996 ± 2 (σ); allow 5 σ = 10.

@@ -130,10 +130,11 @@ fn interference_is_counted_out_to_500_m_inclusive() {
         st(2, 0.0, 500.01),
         st(3, -300.0, -400.0),
     ];
+    // CPM senders, so that they count in λ whichever `channel.lambda` is chosen.
     let txs = [
-        tx(1, 500.0, 0.0, MessageKind::Bsm, 2400),
-        tx(2, 0.0, 500.01, MessageKind::Bsm, 2400),
-        tx(3, -300.0, -400.0, MessageKind::Bsm, 2400),
+        tx(1, 500.0, 0.0, MessageKind::Cpm, 2400),
+        tx(2, 0.0, 500.01, MessageKind::Cpm, 2400),
+        tx(3, -300.0, -400.0, MessageKind::Cpm, 2400),
     ];
     let out = channel().tick(0, &txs, &stations);
     // 1 at 500 m and 3 at sqrt(300² + 400²) = 500 m count, 2 at 500.01 m does not: λ = 2.

@@ -7,8 +7,14 @@
 //!   of the receiver (the receiver itself not counted: it does not interfere with itself): those
 //!   sending a CPM, or those sending anything, as [`ChannelConfig::lambda`] says;
 //! * `s` — the mean CPM size over all CPMs sent this tick, bits; in a tick without any CPM, the
-//!   mean size of all messages sent (the BSMs), so BSM-only traffic still loads the channel; 0 in
-//!   a silent tick;
+//!   mean size of all messages sent (the BSMs), which matters only with `lambda = "all-senders"`
+//!   (with the default `"cpm-senders"`, a tick without CPMs has λ = 0 and delivers every BSM
+//!   in range); 0 in a silent tick;
+//!
+//! The default counts CPM senders: `λ·s` is then the CPM bits on air around the receiver, the
+//! reading under which sending fewer CPMs can raise the packet reception ratio, as the paper
+//! reports for its DQN. `"all-senders"` (every station, BSM-only ones included) is kept for
+//! comparison: under it λ is the same for every protocol and only `s` differs.
 //! * `γ` — channel capacity, bits/s; `τ` — the tick, s.
 //!
 //! The term `λ·s/(γ·τ)` is the receiver's *channel load*; a BSM and a CPM arriving at the same
@@ -63,7 +69,7 @@ impl Default for ChannelConfig {
             interference_m: 500.0,
             gamma_bps: 6.0e6,
             tau_s: 0.1,
-            lambda: LambdaCount::AllSenders,
+            lambda: LambdaCount::CpmSenders,
         }
     }
 }

@@ -531,7 +531,8 @@ impl<'a> Simulation<'a> {
     }
 }
 
-/// The OBU parameters of a run: the paper's, with the channel's γ and τ.
+/// The OBU parameters of a run: the paper's, with the channel's γ and τ and one sensor
+/// description per configured camera.
 pub fn obu_config(config: &RunConfig) -> ObuConfig {
     // `Into<f64>` then `as f32`: the channel keeps its parameters in f32 or f64.
     fn narrow(x: impl Into<f64>) -> f32 {
@@ -540,6 +541,7 @@ pub fn obu_config(config: &RunConfig) -> ObuConfig {
     ObuConfig {
         gamma_bps: narrow(config.channel.gamma_bps),
         tau_s: narrow(config.channel.tau_s),
+        cpm_sensor_descriptions: u32::try_from(config.sensors.cameras.len()).unwrap_or(u32::MAX),
         ..ObuConfig::PAPER
     }
 }
