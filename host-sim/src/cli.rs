@@ -210,10 +210,13 @@ fn progress_bar(total: u32, quiet: bool) -> indicatif::ProgressBar {
 fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     let config = args.run.resolve()?;
     let metrics_path = args.out.join("metrics.json");
-    // A stale metrics.json from an earlier run must not pass for this run's if this one fails.
-    if metrics_path.exists() {
-        std::fs::remove_file(&metrics_path)
-            .with_context(|| format!("cannot remove the old {}", metrics_path.display()))?;
+    // Stale outputs of an earlier run must not pass for this run's if this one fails.
+    for name in ["metrics.json", "ticks.csv", "config.toml"] {
+        let path = args.out.join(name);
+        if path.exists() {
+            std::fs::remove_file(&path)
+                .with_context(|| format!("cannot remove the old {}", path.display()))?;
+        }
     }
     let bar = progress_bar(config.ticks(), args.quiet);
     let result = sim::run(&config, &mut |done, _| bar.set_position(u64::from(done)))?;

@@ -247,3 +247,13 @@ fn civs_defaults_prints_every_key_as_a_config_that_reads_back_as_the_defaults() 
         RunConfig::default().to_toml().unwrap()
     );
 }
+
+#[test]
+fn an_etsi_object_age_of_zero_is_refused_with_its_key() {
+    let stderr = simulate_with_config("[etsi]\nmax_object_age_ms = 0\n");
+    assert!(stderr.contains("etsi.max_object_age_ms"), "{stderr}");
+    assert!(
+        stderr.contains("a multiple of 100, at least 100"),
+        "{stderr}"
+    );
+}

@@ -134,7 +134,12 @@ fn config_reads_from_toml_with_defaults_and_rejects_unknown_keys() {
         e,
         BuiltinTrafficError::InvalidConfig {
             key: "bus_share",
-            value: -1.0
+            value: -1.0,
+            allowed: "a finite number ≥ 0",
         }
+    );
+    assert_eq!(
+        e.to_string(),
+        "traffic_model.bus_share = -1 is out of range: allowed a finite number ≥ 0"
     );
 }

@@ -88,6 +88,14 @@ impl EtsiConfig {
                 "a multiple of 100, at least generation_period_ms",
             ));
         }
+        let age = self.max_object_age_ms;
+        if age == 0 || !age.is_multiple_of(TICK_MS) {
+            return Err(bad(
+                "max_object_age_ms",
+                age.to_string(),
+                "a multiple of 100, at least 100",
+            ));
+        }
         for (key, value) in [
             ("position_threshold_m", self.position_threshold_m),
             ("speed_threshold_mps", self.speed_threshold_mps),

@@ -165,13 +165,23 @@ impl TrafficConfig {
         for (key, value, positive) in checks {
             let ok = value.is_finite() && if positive { value > 0.0 } else { value >= 0.0 };
             if !ok {
-                return Err(BuiltinTrafficError::InvalidConfig { key, value });
+                let allowed = if positive {
+                    "a finite number > 0"
+                } else {
+                    "a finite number ≥ 0"
+                };
+                return Err(BuiltinTrafficError::InvalidConfig {
+                    key,
+                    value,
+                    allowed,
+                });
             }
         }
         if !sig.offset_step_s.is_finite() {
             return Err(BuiltinTrafficError::InvalidConfig {
                 key: "signal.offset_step_s",
                 value: sig.offset_step_s,
+                allowed: "a finite number",
             });
         }
         Ok(())
@@ -230,12 +240,14 @@ pub enum BuiltinTrafficError {
     },
     /// A configuration value is out of range (negative, or zero where it must be positive,
     /// or not finite).
-    #[error("traffic configuration: `{key}` = {value} is out of range")]
+    #[error("traffic_model.{key} = {value} is out of range: allowed {allowed}")]
     InvalidConfig {
-        /// The key.
+        /// The key, within `[traffic_model]`.
         key: &'static str,
         /// Its value.
         value: f32,
+        /// The allowed values.
+        allowed: &'static str,
     },
 }
 
