@@ -126,11 +126,7 @@ impl VTypeTable {
         let mut file = XmlFile::open(path)?;
         let mut buf = Vec::new();
         loop {
-            let event = file
-                .reader
-                .read_event_into(&mut buf)
-                .map_err(|e| file.parse_error(e))?;
-            file.mark_element();
+            let event = file.next_event(&mut buf)?;
             match event {
                 Event::Start(ref e) | Event::Empty(ref e) if e.name().as_ref() == b"vType" => {
                     let attrs = Attrs::of(e, &file)?;

@@ -82,12 +82,7 @@ impl FcdTraffic {
         let mut current: Option<(f64, Vec<RawState>)> = None;
         loop {
             self.buf.clear();
-            let event = self
-                .file
-                .reader
-                .read_event_into(&mut self.buf)
-                .map_err(|e| self.file.parse_error(e))?;
-            self.file.mark_element();
+            let event = self.file.next_event(&mut self.buf)?;
             match event {
                 Event::Start(ref e) | Event::Empty(ref e) => {
                     let empty = matches!(event, Event::Empty(_));

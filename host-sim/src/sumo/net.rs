@@ -141,11 +141,7 @@ pub fn read_roads(net: &Path) -> Result<NetInfo, SumoError> {
     let mut edge: Option<Option<EdgeInfo>> = None;
     let mut buf = Vec::new();
     loop {
-        let event = file
-            .reader
-            .read_event_into(&mut buf)
-            .map_err(|e| file.parse_error(e))?;
-        file.mark_element();
+        let event = file.next_event(&mut buf)?;
         match event {
             Event::Start(ref e) | Event::Empty(ref e) => {
                 let empty = matches!(event, Event::Empty(_));

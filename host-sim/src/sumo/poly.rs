@@ -34,11 +34,7 @@ pub fn read_obstacles(path: &Path) -> Result<Vec<Obstacle>, SumoError> {
     let mut obstacles = Vec::new();
     let mut buf = Vec::new();
     loop {
-        let event = file
-            .reader
-            .read_event_into(&mut buf)
-            .map_err(|e| file.parse_error(e))?;
-        file.mark_element();
+        let event = file.next_event(&mut buf)?;
         match event {
             Event::Start(ref e) | Event::Empty(ref e) => match e.name().as_ref() {
                 b"poly" => {

@@ -80,6 +80,20 @@ impl XmlFile {
         self.reader.get_ref().newlines + 1
     }
 
+    /// The next XML event (borrowing `buf`), with the line of the element it starts recorded
+    /// for error messages; a parse failure is an error at the position quick-xml reports.
+    pub fn next_event<'b>(
+        &mut self,
+        buf: &'b mut Vec<u8>,
+    ) -> Result<quick_xml::events::Event<'b>, SumoError> {
+        let event = self
+            .reader
+            .read_event_into(buf)
+            .map_err(|e| self.parse_error(e))?;
+        self.mark_element();
+        Ok(event)
+    }
+
     /// Record the current line as the line of the element just read.
     pub fn mark_element(&mut self) {
         self.element_line = self.line();
