@@ -10,8 +10,24 @@ use civs_sim::sumo::net::read_net_info;
 use civs_sim::sumo::trips::write_random_trips;
 use civs_sim::sumo::TripSpec;
 
-fn civs() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_civs"))
+/// `civs simulate` with `args`, then each `(flag, path)` of `files`, then `--out out`.
+fn simulate(args: &[&str], files: &[(&str, &Path)], out: &Path) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_civs"));
+    cmd.arg("simulate").args(args);
+    for (flag, path) in files {
+        cmd.arg(flag).arg(path);
+    }
+    cmd.arg("--out").arg(out);
+    cmd
+}
+
+/// Panics with civs' stderr unless the run succeeded.
+fn assert_success(out: &std::process::Output, what: &str) {
+    assert!(
+        out.status.success(),
+        "{what} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 fn metrics(out: &Path) -> serde_json::Value {
@@ -54,33 +70,24 @@ fn civs_simulate_runs_on_sumo_over_traci_and_on_its_fcd_trace() {
     write_random_trips(&read_net_info(&net, None).unwrap(), &spec, 3, &routes).unwrap();
 
     let live = dir.path().join("live");
-    let out = civs()
-        .args([
-            "simulate",
-            "--traffic",
-            "sumo",
-            "--vehicles",
-            "20",
-            "--duration",
-            "5",
-            "--protocol",
-            "periodic",
-            "--seed",
-            "3",
-        ])
-        .arg("--net")
-        .arg(&net)
-        .arg("--routes")
-        .arg(&routes)
-        .arg("--out")
-        .arg(&live)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "civs simulate --traffic sumo failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let run = [
+        "--vehicles",
+        "20",
+        "--duration",
+        "5",
+        "--protocol",
+        "periodic",
+        "--seed",
+        "3",
+    ];
+    let out = simulate(
+        &[&["--traffic", "sumo"][..], &run].concat(),
+        &[("--net", &net), ("--routes", &routes)],
+        &live,
+    )
+    .output()
+    .unwrap();
+    assert_success(&out, "civs simulate --traffic sumo");
     check_metrics(&metrics(&live), 20);
 
     // The same scenario as a trace.
@@ -107,35 +114,14 @@ fn civs_simulate_runs_on_sumo_over_traci_and_on_its_fcd_trace() {
         .status;
     assert!(status.success());
     let replay = dir.path().join("replay");
-    let out = civs()
-        .args([
-            "simulate",
-            "--traffic",
-            "fcd",
-            "--vehicles",
-            "20",
-            "--duration",
-            "5",
-            "--protocol",
-            "periodic",
-            "--seed",
-            "3",
-        ])
-        .arg("--net")
-        .arg(&net)
-        .arg("--fcd")
-        .arg(&fcd)
-        .arg("--routes")
-        .arg(&routes)
-        .arg("--out")
-        .arg(&replay)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "civs simulate --traffic fcd failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = simulate(
+        &[&["--traffic", "fcd"][..], &run].concat(),
+        &[("--net", &net), ("--fcd", &fcd), ("--routes", &routes)],
+        &replay,
+    )
+    .output()
+    .unwrap();
+    assert_success(&out, "civs simulate --traffic fcd");
     check_metrics(&metrics(&replay), 20);
 }
 
@@ -145,29 +131,20 @@ fn civs_simulate_generates_random_trips_without_routes() {
     let dir = tempfile::tempdir().unwrap();
     let net = sumo_common::grid_net(&install, dir.path());
     let out_dir = dir.path().join("run");
-    let out = civs()
-        .args([
-            "simulate",
-            "--traffic",
-            "sumo",
-            "--vehicles",
-            "15",
-            "--duration",
-            "3",
-            "--protocol",
-            "etsi",
-        ])
-        .arg("--net")
-        .arg(&net)
-        .arg("--out")
-        .arg(&out_dir)
+    let args = [
+        "--traffic",
+        "sumo",
+        "--vehicles",
+        "15",
+        "--duration",
+        "3",
+        "--protocol",
+        "etsi",
+    ];
+    let out = simulate(&args, &[("--net", &net)], &out_dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "civs simulate --traffic sumo without --routes failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out, "civs simulate --traffic sumo without --routes");
     check_metrics(&metrics(&out_dir), 15);
 }
 
@@ -178,22 +155,9 @@ fn without_sumo_civs_says_how_to_install_it_and_writes_no_metrics() {
     let net = sumo_common::grid_net(&install, dir.path());
     let empty = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("run");
-    let out = civs()
-        .args([
-            "simulate",
-            "--traffic",
-            "sumo",
-            "--vehicles",
-            "5",
-            "--duration",
-            "1",
-        ])
-        .arg("--net")
-        .arg(&net)
-        .arg("--routes")
-        .arg(&net) // never read: SUMO is not found first
-        .arg("--out")
-        .arg(&out_dir)
+    // `--routes` is never read: SUMO is not found first.
+    let args = ["--traffic", "sumo", "--vehicles", "5", "--duration", "1"];
+    let out = simulate(&args, &[("--net", &net), ("--routes", &net)], &out_dir)
         .env_remove("SUMO_HOME")
         .env("PATH", empty.path())
         .output()
@@ -249,22 +213,15 @@ fn a_sumo_killed_mid_run_stops_civs_with_sumo_exited_and_no_metrics() {
     };
     write_random_trips(&read_net_info(&net, None).unwrap(), &spec, 5, &routes).unwrap();
     let out_dir = dir.path().join("run");
-    let child = civs()
-        .args([
-            "simulate",
-            "--traffic",
-            "sumo",
-            "--vehicles",
-            "10",
-            "--duration",
-            "3600",
-        ])
-        .arg("--net")
-        .arg(&net)
-        .arg("--routes")
-        .arg(&routes)
-        .arg("--out")
-        .arg(&out_dir)
+    let args = [
+        "--traffic",
+        "sumo",
+        "--vehicles",
+        "10",
+        "--duration",
+        "3600",
+    ];
+    let child = simulate(&args, &[("--net", &net), ("--routes", &routes)], &out_dir)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -297,22 +254,17 @@ fn sumo_args_reach_sumo_itself() {
     let net = sumo_common::grid_net(&install, dir.path());
     let out_dir = dir.path().join("out");
     // An option SUMO does not know: SUMO refuses it, so the error shows that it got there.
-    let out = civs()
-        .args([
-            "simulate",
-            "--traffic",
-            "sumo",
-            "--vehicles",
-            "5",
-            "--duration",
-            "1",
-        ])
-        .arg("--net")
-        .arg(&net)
-        .arg("--sumo-arg=--no-such-sumo-option")
-        .arg("--out")
-        .arg(&out_dir)
-        .arg("--quiet")
+    let args = [
+        "--traffic",
+        "sumo",
+        "--vehicles",
+        "5",
+        "--duration",
+        "1",
+        "--quiet",
+        "--sumo-arg=--no-such-sumo-option",
+    ];
+    let out = simulate(&args, &[("--net", &net)], &out_dir)
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
