@@ -97,18 +97,26 @@ impl UniformGrid {
         Self::from_boxes(cell_m, &boxes)
     }
 
-    /// Appends to `out` every item whose box may overlap the box `(min, max)`: all items of the
-    /// cells the query box overlaps (a superset, possibly with repeats).
-    pub fn query(&self, min: Point, max: Point, out: &mut Vec<u32>) {
+    /// The cell index range `(x0, y0, x1, y1)` the box `(min, max)` overlaps, or `None` for an
+    /// empty (or NaN) box or one wholly outside the grid.
+    fn overlapped_cells(&self, min: Point, max: Point) -> Option<(usize, usize, usize, usize)> {
         if !(min.0 <= max.0 && min.1 <= max.1) {
-            return;
+            return None;
         }
         let far_x = self.origin.0 + self.cell_m * self.nx as f32;
         let far_y = self.origin.1 + self.cell_m * self.ny as f32;
         if max.0 < self.origin.0 || max.1 < self.origin.1 || min.0 > far_x || min.1 > far_y {
-            return;
+            return None;
         }
-        let (x0, y0, x1, y1) = self.cell_range(min, max);
+        Some(self.cell_range(min, max))
+    }
+
+    /// Appends to `out` every item whose box may overlap the box `(min, max)`: all items of the
+    /// cells the query box overlaps (a superset, possibly with repeats).
+    pub fn query(&self, min: Point, max: Point, out: &mut Vec<u32>) {
+        let Some((x0, y0, x1, y1)) = self.overlapped_cells(min, max) else {
+            return;
+        };
         for iy in y0..=y1 {
             let row = iy * self.nx;
             let (a, b) = (
@@ -123,15 +131,9 @@ impl UniformGrid {
     /// Calls `f(cell_min, cell_max, items)` for every cell the box `(min, max)` overlaps, with the
     /// cell's bounds and its items, so a caller can skip whole cells.
     pub fn for_each_cell(&self, min: Point, max: Point, mut f: impl FnMut(Point, Point, &[u32])) {
-        if !(min.0 <= max.0 && min.1 <= max.1) {
+        let Some((x0, y0, x1, y1)) = self.overlapped_cells(min, max) else {
             return;
-        }
-        let far_x = self.origin.0 + self.cell_m * self.nx as f32;
-        let far_y = self.origin.1 + self.cell_m * self.ny as f32;
-        if max.0 < self.origin.0 || max.1 < self.origin.1 || min.0 > far_x || min.1 > far_y {
-            return;
-        }
-        let (x0, y0, x1, y1) = self.cell_range(min, max);
+        };
         for iy in y0..=y1 {
             for ix in x0..=x1 {
                 let c = iy * self.nx + ix;
