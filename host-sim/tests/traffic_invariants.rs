@@ -134,17 +134,15 @@ fn run(map_name: &str, connected: usize, seconds: f32, seed: u64) -> Outcome {
     }
 }
 
-#[test]
-fn town02_200_connected_no_overlap_and_moving() {
-    let o = run("town02", 200, 160.0, 1);
-    // 200 connected + 4 buses + 6 trucks + 10 bicycles (default shares 0.02, 0.03, 0.05).
-    assert_eq!(o.road_vehicles, 220);
+/// Traffic keeps moving: the mean speed over the last 10 s is above `min_mean_mps`, and no
+/// vehicle stood still for 60 s or more.
+fn assert_moving(o: &Outcome, min_mean_mps: f32) {
     eprintln!(
-        "town02: mean speed {:.2} m/s, longest stand {:.1} s",
+        "mean speed {:.2} m/s, longest stand {:.1} s",
         o.mean_speed_last_10s, o.longest_stand_s
     );
     assert!(
-        o.mean_speed_last_10s > 0.4,
+        o.mean_speed_last_10s > min_mean_mps,
         "mean speed {:.2} m/s",
         o.mean_speed_last_10s
     );
@@ -156,23 +154,18 @@ fn town02_200_connected_no_overlap_and_moving() {
 }
 
 #[test]
+fn town02_200_connected_no_overlap_and_moving() {
+    let o = run("town02", 200, 160.0, 1);
+    // 200 connected + 4 buses + 6 trucks + 10 bicycles (default shares 0.02, 0.03, 0.05).
+    assert_eq!(o.road_vehicles, 220);
+    assert_moving(&o, 0.4);
+}
+
+#[test]
 fn town01_200_connected_no_overlap_and_moving() {
     let o = run("town01", 200, 60.0, 2);
     assert_eq!(o.road_vehicles, 220);
-    eprintln!(
-        "town01: mean speed {:.2} m/s, longest stand {:.1} s",
-        o.mean_speed_last_10s, o.longest_stand_s
-    );
-    assert!(
-        o.mean_speed_last_10s > 0.8,
-        "mean speed {:.2} m/s",
-        o.mean_speed_last_10s
-    );
-    assert!(
-        o.longest_stand_s < 60.0,
-        "a vehicle stood {:.1} s",
-        o.longest_stand_s
-    );
+    assert_moving(&o, 0.8);
 }
 
 #[test]
@@ -181,14 +174,5 @@ fn town01_50_connected_flows_faster_than_at_200() {
     // vehicles: 50 + round(1.0) buses + round(1.5) = 2 trucks + round(2.5) = 3 bicycles = 56.
     let o = run("town01", 50, 60.0, 3);
     assert_eq!(o.road_vehicles, 56);
-    assert!(
-        o.mean_speed_last_10s > 2.0,
-        "mean speed {:.2} m/s",
-        o.mean_speed_last_10s
-    );
-    assert!(
-        o.longest_stand_s < 60.0,
-        "a vehicle stood {:.1} s",
-        o.longest_stand_s
-    );
+    assert_moving(&o, 2.0);
 }
