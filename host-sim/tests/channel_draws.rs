@@ -99,7 +99,7 @@ fn outcomes(channel: &Channel, tick: u32, txs: &[Transmission], stations: &[Stat
         .deliveries
         .iter()
         .map(|d| {
-            let t = txs[d.tx_index];
+            let t = txs[d.tx_index as usize];
             (
                 t.sender,
                 d.receiver,

@@ -89,13 +89,23 @@ fn a_sender_with_a_bsm_and_a_cpm_counts_once_in_lambda() {
     assert_eq!(out.loads[0].transmitters, 1);
     assert!((out.loads[0].load - 1200.0 / 600_000.0).abs() < 1e-12);
     // Both messages reach station 0, never the sender itself.
-    let receivers: Vec<(usize, u32)> = out
+    let receivers: Vec<(u32, u32)> = out
         .deliveries
         .iter()
         .map(|d| (d.tx_index, d.receiver))
         .collect();
     assert_eq!(receivers, vec![(0, 0), (1, 0)]);
     assert_eq!(out.loads[1].transmitters, 0);
+    // Station 0 received the bits of what was delivered to it (p = exp(-0.002) ≈ 0.998 each), the
+    // sender nothing.
+    let delivered: u64 = out
+        .deliveries
+        .iter()
+        .filter(|d| d.delivered)
+        .map(|d| u64::from(txs[d.tx_index as usize].bits))
+        .sum();
+    assert_eq!(out.received_bits, vec![delivered, 0]);
+    assert!([0, 1200, 2400, 3600].contains(&delivered));
 }
 
 #[test]

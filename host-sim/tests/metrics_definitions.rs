@@ -8,7 +8,10 @@
 //! Within 75 m: of A → B (50), C (70); of B → A (50), C (20), D (50); of E → nobody.
 
 use civs_firmware::messages::Pose;
-use civs_sim::metrics::{Metrics, MetricsConfig, Reception, SentCpm, TickInput, VehicleTick};
+use civs_sim::channel::Delivery;
+use civs_sim::metrics::{
+    MessageReceptions, Metrics, MetricsConfig, SentCpm, TickInput, VehicleTick,
+};
 use civs_sim::world::{Agent, AgentKind};
 
 fn agent(id: u32, kind: AgentKind, x: f32) -> Agent {
@@ -45,11 +48,12 @@ fn vehicle(id: u32, detected: &[u32], psi: u8) -> VehicleTick {
     }
 }
 
-fn rx(sender: u32, receiver: u32, distance_m: f32, delivered: bool) -> Reception {
-    Reception {
-        index: 0,
-        sender,
+/// An attempt at `receiver`, `distance_m` from the sender (the metrics read nothing else).
+fn rx(receiver: u32, distance_m: f32, delivered: bool) -> Delivery {
+    Delivery {
+        tx_index: 0,
         receiver,
+        station: 0,
         distance_m,
         delivered,
     }
@@ -70,19 +74,31 @@ fn busy_tick(metrics: &mut Metrics, agents: &[Agent]) -> civs_sim::metrics::Tick
         objects: 2,
         agents: vec![4, 3],
     }];
-    let cpm_receptions = [
-        rx(2, 1, 50.0, true),
-        rx(2, 5, 260.0, false),
-        rx(2, 9, 310.0, false),
+    let b_cpm = [rx(1, 50.0, true), rx(5, 260.0, false), rx(9, 310.0, false)];
+    let (b_bsm, a_bsm) = ([rx(1, 50.0, true)], [rx(2, 50.0, false)]);
+    let messages = [
+        MessageReceptions {
+            sender: 2,
+            cpm: Some(0),
+            receptions: &b_cpm,
+        },
+        MessageReceptions {
+            sender: 2,
+            cpm: None,
+            receptions: &b_bsm,
+        },
+        MessageReceptions {
+            sender: 1,
+            cpm: None,
+            receptions: &a_bsm,
+        },
     ];
-    let bsm_receptions = [rx(2, 1, 50.0, true), rx(1, 2, 50.0, false)];
     metrics.record_tick(&TickInput {
         tick: 0,
         agents,
         vehicles: &vehicles,
         cpms: &cpms,
-        cpm_receptions: &cpm_receptions,
-        bsm_receptions: &bsm_receptions,
+        messages: &messages,
         channel_load: 0.25,
     })
 }
@@ -94,8 +110,7 @@ fn quiet_tick(metrics: &mut Metrics, agents: &[Agent], tick: u32) -> civs_sim::m
         agents,
         vehicles: &vehicles,
         cpms: &[],
-        cpm_receptions: &[],
-        bsm_receptions: &[],
+        messages: &[],
         channel_load: 0.0,
     })
 }
@@ -193,8 +208,7 @@ fn a_vehicle_that_leaves_takes_its_knowledge_and_counts_no_more() {
         agents: &remaining,
         vehicles: &vehicles,
         cpms: &[],
-        cpm_receptions: &[],
-        bsm_receptions: &[],
+        messages: &[],
         channel_load: 0.0,
     });
     // B's ground truth: C and D (A is gone) = 2, none known.
@@ -212,4 +226,39 @@ fn empty_runs_report_no_ratio_rather_than_zero() {
     assert_eq!(s.packet_reception_ratio, None);
     assert_eq!(s.mean_cpm_bytes, None);
     assert_eq!(s.aoi.samples, 0);
+}
+
+#[test]
+fn knowledge_of_a_road_user_that_left_passes_to_no_newcomer() {
+    let agents = world();
+    let mut m = Metrics::new(MetricsConfig::default());
+    busy_tick(&mut m, &agents);
+    // From tick 1 the pedestrian C (3) is gone and a pedestrian F (6) stands where it stood; from
+    // tick 10, when C's record has left the window, a third one, G (7), joins them there.
+    let f = agent(6, AgentKind::Pedestrian, 70.0);
+    let g = agent(7, AgentKind::Pedestrian, 70.0);
+    let vehicles = [vehicle(1, &[], 1), vehicle(2, &[], 1), vehicle(5, &[], 1)];
+    for t in 1..=12 {
+        let mut now: Vec<Agent> = agents.iter().copied().filter(|a| a.id != 3).collect();
+        now.push(f);
+        if t >= 10 {
+            now.push(g);
+        }
+        let row = m.record_tick(&TickInput {
+            tick: t,
+            agents: &now,
+            vehicles: &vehicles,
+            cpms: &[],
+            messages: &[],
+            channel_load: 0.0,
+        });
+        // A's CPM knowledge was of C only: nobody knows F or G, whatever A's memory holds.
+        assert_eq!(row.detection_ratio, Some(0.0), "tick {t}");
+        // Through V2X A still knows B (heard at tick 0) until tick 9: 1 of A 2 + B 3 (+ 2 with G).
+        let expected = match t {
+            1..=9 => Some(0.2),
+            _ => Some(0.0),
+        };
+        assert_eq!(row.ear, expected, "tick {t}");
+    }
 }

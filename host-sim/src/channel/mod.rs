@@ -27,6 +27,8 @@
 pub mod draw;
 mod neighbours;
 
+use std::hint::select_unpredictable;
+
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -147,7 +149,7 @@ pub struct Station {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Delivery {
     /// Index of the transmission in the slice given to [`Channel::tick`].
-    pub tx_index: usize,
+    pub tx_index: u32,
     /// Receiver's station id.
     pub receiver: u32,
     /// Receiver's index in the stations slice given to [`Channel::tick`].
@@ -182,6 +184,9 @@ pub struct TickOutcome {
     pub starts: Vec<usize>,
     /// Per station, in the order of the stations slice.
     pub loads: Vec<ReceiverLoad>,
+    /// Per station, in the order of the stations slice: the bits of the messages delivered to it
+    /// (never its own: a sender is not among its receivers).
+    pub received_bits: Vec<u64>,
     /// `s`, bits: the mean CPM size this tick (or the mean message size without CPMs; 0 if silent).
     pub mean_message_bits: f64,
     /// Mean of [`ReceiverLoad::load`] over the stations (0 without stations).
@@ -357,27 +362,47 @@ impl Channel {
             draw::TickDraws::new(self.seed, tick, MessageKind::Bsm),
             draw::TickDraws::new(self.seed, tick, MessageKind::Cpm),
         ];
-        slices
+        // Each split also sums the bits it delivered per station; merged by integer addition,
+        // so the result does not depend on the split.
+        let n = stations.len();
+        out.received_bits = slices
             .into_par_iter()
             .enumerate()
             .with_min_len(8)
-            .for_each(|(tx_index, slice)| {
-                let t = &transmissions[tx_index];
-                let stream = streams[usize::from(t.kind == MessageKind::Cpm)];
-                let near = &in_range[tx_slot[tx_index] as usize];
-                for (d, &(i, distance_m)) in slice.iter_mut().zip(near) {
-                    let receiver = stations[i as usize].id;
-                    let u = stream.uniform(t.sender, receiver);
-                    let delivered = u < loads[i as usize].reception_probability;
-                    *d = Delivery {
-                        tx_index,
-                        receiver,
-                        station: i,
-                        distance_m,
-                        delivered,
-                    };
-                }
-            });
+            .fold(
+                || vec![0u64; n],
+                |mut bits, (tx_index, slice)| {
+                    let t = &transmissions[tx_index];
+                    let stream = streams[usize::from(t.kind == MessageKind::Cpm)];
+                    let near = &in_range[tx_slot[tx_index] as usize];
+                    let size = u64::from(t.bits);
+                    for (d, &(i, distance_m)) in slice.iter_mut().zip(near) {
+                        let receiver = stations[i as usize].id;
+                        let u = stream.uniform(t.sender, receiver);
+                        let delivered = u < loads[i as usize].reception_probability;
+                        *d = Delivery {
+                            tx_index: tx_index as u32,
+                            receiver,
+                            station: i,
+                            distance_m,
+                            delivered,
+                        };
+                        // No branch on the (coin-flip) outcome: a mispredicted branch per
+                        // delivery would cost more than the rest of the loop.
+                        bits[i as usize] += select_unpredictable(delivered, size, 0);
+                    }
+                    bits
+                },
+            )
+            .reduce(
+                || vec![0u64; n],
+                |mut a, b| {
+                    for (x, y) in a.iter_mut().zip(&b) {
+                        *x += y;
+                    }
+                    a
+                },
+            );
         out.mean_message_bits = s;
         out.mean_load = if loads.is_empty() {
             0.0

@@ -1,173 +1,154 @@
-//! What every connected vehicle received over the last W ticks, kept per tick as bit matrices,
-//! so "does ego v know agent a from V2X?" is one bit test per window tick, read-only and parallel.
+//! What every connected vehicle received over the last W ticks, as bit matrices over *agent
+//! slots*: per road user, the set of receivers that learnt of it, so "which receivers know this
+//! road user from V2X, and since when?" is a handful of word operations per window tick.
+//!
+//! An agent keeps one slot (a bit column) for as long as it is present and for W ticks after it
+//! was last seen; only then may another agent take the slot. Every bit of a window tick's rows
+//! therefore names the same agent at every tick of the window, and the rows of different ticks
+//! can be OR-ed as they are.
 
-use rayon::prelude::*;
+use super::ids::IdMap;
 
-use super::ids::IdIndex;
-use super::{Reception, TickInput};
+/// "No slot" / "no row".
+pub(super) const NONE: u32 = u32::MAX;
 
-/// Receptions per parallel chunk.
-const RECEPTION_CHUNK: usize = 8192;
-
-/// A rows × columns bit matrix in one allocation.
-#[derive(Clone, Debug, PartialEq, Eq)]
-struct BitMatrix {
-    words_per_row: usize,
-    words: Vec<u64>,
+/// Stable bit columns for agent ids (see the module docs).
+#[derive(Clone, Debug, Default)]
+pub(super) struct Slots {
+    slot_of: IdMap<u32, u32>,
+    /// Per slot: its agent's id, or [`NONE`] when free.
+    ids: Vec<u32>,
+    /// Per slot: the last tick its agent was present.
+    last_seen: Vec<u32>,
+    /// Free slots, taken from the back.
+    free: Vec<u32>,
 }
 
-impl BitMatrix {
-    fn new(rows: usize, columns: usize) -> Self {
-        let words_per_row = columns.div_ceil(64);
-        BitMatrix {
-            words_per_row,
-            words: vec![0; rows * words_per_row],
-        }
+impl Slots {
+    /// Slots in use or kept (every slot index is below this).
+    pub fn len(&self) -> usize {
+        self.ids.len()
     }
 
-    /// Sets the bit if `on` (without a branch on `on`: reception outcomes are coin flips).
-    #[inline]
-    fn set_if(&mut self, row: usize, column: usize, on: bool) {
-        if let Some(word) = self.words.get_mut(row * self.words_per_row + column / 64) {
-            *word |= u64::from(on) << (column % 64);
+    /// Account the agents present at `tick`: keep their slots, free the slots of agents absent
+    /// for `window` ticks, give newcomers a slot. Returns each agent's slot, in input order.
+    pub fn update(&mut self, tick: u32, ids: &[u32], window: u32) -> Vec<u32> {
+        let mut slots = Vec::with_capacity(ids.len());
+        for &id in ids {
+            let slot = self.slot_of.get(&id).copied().unwrap_or(NONE);
+            if slot != NONE {
+                self.last_seen[slot as usize] = tick;
+            }
+            slots.push(slot);
         }
-    }
-
-    #[inline]
-    fn get(&self, row: usize, column: usize) -> bool {
-        if column / 64 >= self.words_per_row {
-            return false;
+        for slot in 0..self.ids.len() {
+            let id = self.ids[slot];
+            if id != NONE && tick.saturating_sub(self.last_seen[slot]) >= window {
+                self.slot_of.remove(&id);
+                self.ids[slot] = NONE;
+                self.free.push(slot as u32);
+            }
         }
-        self.words
-            .get(row * self.words_per_row + column / 64)
-            .is_some_and(|w| w & (1 << (column % 64)) != 0)
-    }
-
-    /// `self |= other` (same shape).
-    fn or(mut self, other: BitMatrix) -> BitMatrix {
-        for (a, b) in self.words.iter_mut().zip(&other.words) {
-            *a |= b;
+        for (slot, &id) in slots.iter_mut().zip(ids) {
+            if *slot != NONE {
+                continue;
+            }
+            // A repeated id of this tick has its slot already.
+            if let Some(&s) = self.slot_of.get(&id) {
+                *slot = s;
+                continue;
+            }
+            let s = self.free.pop().unwrap_or_else(|| {
+                self.ids.push(NONE);
+                self.last_seen.push(0);
+                self.ids.len() as u32 - 1
+            });
+            self.ids[s as usize] = id;
+            self.last_seen[s as usize] = tick;
+            self.slot_of.insert(id, s);
+            *slot = s;
         }
-        self
+        slots
     }
 }
 
-/// One tick's receptions.
+/// Sets bit `slot` of `row`.
+#[inline]
+pub(super) fn set_bit(row: &mut [u64], slot: usize) {
+    if let Some(word) = row.get_mut(slot / 64) {
+        *word |= 1 << (slot % 64);
+    }
+}
+
+/// `a |= b` word by word.
+#[inline]
+pub(super) fn or_into(a: &mut [u64], b: &[u64]) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x |= y;
+    }
+}
+
+/// One tick's deliveries: per agent slot, the receivers (connected vehicles, as slots) that
+/// learnt of it.
 #[derive(Clone, Debug)]
 pub(super) struct TickHistory {
     /// The tick (all its CPMs were generated in it).
     pub tick: u32,
-    /// Connected vehicle id → its index this tick.
-    station_index: IdIndex,
-    /// Agent id → its index this tick.
-    agent_index: IdIndex,
-    /// Station index × agent index: the agent was reported in a CPM delivered to the station.
-    known: BitMatrix,
-    /// Station index × station index: a BSM or CPM from the second reached the first.
-    heard: BitMatrix,
+    /// Words per row (the slots of the tick, in 64-bit words).
+    words: usize,
+    /// Agent slot × receiver slot: the agent was reported in a CPM delivered to the receiver.
+    known: Vec<u64>,
+    /// Sender slot × receiver slot: a BSM or CPM from that connected vehicle reached the receiver.
+    heard: Vec<u64>,
 }
 
 impl TickHistory {
-    /// Index this tick's deliveries. Receptions at receivers that are not connected vehicles of
-    /// the tick, and CPM objects that are no agent of the tick, are ignored.
-    pub fn new(input: &TickInput<'_>) -> Self {
-        let n = input.vehicles.len();
-        let station_index = IdIndex::new(input.vehicles.iter().map(|v| v.id));
-        let agent_index = IdIndex::new(input.agents.iter().map(|a| a.id));
-        let cpm_agents: Vec<Vec<usize>> = input
-            .cpms
-            .iter()
-            .map(|cpm| {
-                cpm.agents
-                    .iter()
-                    .filter_map(|&a| agent_index.get(a))
-                    .collect()
-            })
-            .collect();
-        let stations = &station_index;
-        // Each chunk of receptions fills its own matrices; merged by OR, so the result does
-        // not depend on how rayon splits the work.
-        let known = input
-            .cpm_receptions
-            .par_chunks(RECEPTION_CHUNK)
-            .fold(
-                || BitMatrix::new(n, input.agents.len()),
-                |mut known, chunk| {
-                    // The delivered ones first, compacted without branching on the outcome.
-                    let mut kept = vec![(0usize, 0usize); chunk.len()];
-                    let mut n = 0;
-                    for (rx, r) in at_stations(chunk, stations) {
-                        kept[n] = (rx, r.index);
-                        n += usize::from(r.delivered);
-                    }
-                    for &(rx, index) in &kept[..n] {
-                        for &a in cpm_agents.get(index).into_iter().flatten() {
-                            known.set_if(rx, a, true);
-                        }
-                    }
-                    known
-                },
-            )
-            .reduce(|| BitMatrix::new(n, input.agents.len()), BitMatrix::or);
-        let heard = input
-            .cpm_receptions
-            .par_chunks(RECEPTION_CHUNK)
-            .chain(input.bsm_receptions.par_chunks(RECEPTION_CHUNK))
-            .fold(
-                || BitMatrix::new(n, n),
-                |mut heard, chunk| {
-                    for (rx, r) in at_stations(chunk, stations) {
-                        if let Some(tx) = stations.get(r.sender) {
-                            heard.set_if(rx, tx, r.delivered);
-                        }
-                    }
-                    heard
-                },
-            )
-            .reduce(|| BitMatrix::new(n, n), BitMatrix::or);
+    /// Empty matrices over `n_slots` slots.
+    pub fn new(tick: u32, n_slots: usize) -> Self {
+        let words = n_slots.div_ceil(64).max(1);
         TickHistory {
-            tick: input.tick,
-            station_index,
-            agent_index,
-            known,
-            heard,
+            tick,
+            words,
+            known: vec![0; n_slots * words],
+            heard: vec![0; n_slots * words],
         }
     }
 
-    /// The index of station `id` in this tick, if it was a connected vehicle then.
-    pub fn index_of(&self, id: u32) -> Option<usize> {
-        self.station_index.get(id)
+    /// Words per row.
+    pub fn words(&self) -> usize {
+        self.words
     }
 
-    /// The index of agent `id` in this tick (the column of [`cpm_reported_at`]).
-    ///
-    /// [`cpm_reported_at`]: Self::cpm_reported_at
-    pub fn agent_column(&self, id: u32) -> Option<usize> {
-        self.agent_index.get(id)
-    }
-
-    /// Whether the station at index `ego` received, this tick, a CPM reporting the agent at
-    /// index `agent` of this tick.
+    /// The receivers that got a CPM reporting the agent in `slot` this tick (empty beyond).
     #[inline]
-    pub fn cpm_reported_at(&self, ego: usize, agent: usize) -> bool {
-        self.known.get(ego, agent)
+    pub fn known_of(&self, slot: usize) -> &[u64] {
+        row(&self.known, slot, self.words)
     }
 
-    /// Whether the station at index `ego` received, this tick, a BSM or CPM from the station at
-    /// index `from`.
+    /// The receivers that heard from the connected vehicle in `slot` this tick.
     #[inline]
-    pub fn heard_from_at(&self, ego: usize, from: usize) -> bool {
-        self.heard.get(ego, from)
+    pub fn heard_of(&self, slot: usize) -> &[u64] {
+        row(&self.heard, slot, self.words)
+    }
+
+    /// Adds `receivers` (a row) to the agent in `slot`'s CPM knowledge.
+    pub fn add_known(&mut self, slot: usize, receivers: &[u64]) {
+        let start = slot * self.words;
+        if let Some(dst) = self.known.get_mut(start..start + self.words) {
+            or_into(dst, receivers);
+        }
+    }
+
+    /// Adds `receivers` (a row) to those that heard from the sender in `slot`.
+    pub fn add_heard(&mut self, slot: usize, receivers: &[u64]) {
+        let start = slot * self.words;
+        if let Some(dst) = self.heard.get_mut(start..start + self.words) {
+            or_into(dst, receivers);
+        }
     }
 }
 
-/// The receptions of `chunk` at connected vehicles of the tick, with the receiver's station
-/// index; delivered or not (the callers set bits only for delivered ones, without branching).
-fn at_stations<'r>(
-    chunk: &'r [Reception],
-    stations: &'r IdIndex,
-) -> impl Iterator<Item = (usize, &'r Reception)> + 'r {
-    chunk
-        .iter()
-        .filter_map(|r| stations.get(r.receiver).map(|rx| (rx, r)))
+fn row(matrix: &[u64], slot: usize, words: usize) -> &[u64] {
+    let start = slot * words;
+    matrix.get(start..start + words).unwrap_or(&[])
 }

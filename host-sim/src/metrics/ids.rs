@@ -57,15 +57,20 @@ pub enum IdIndex {
 impl IdIndex {
     /// Index `ids` by their position in the iteration.
     pub fn new(ids: impl Iterator<Item = u32> + Clone) -> Self {
-        let max = ids.clone().max().unwrap_or(0);
+        Self::from_pairs(ids.enumerate().map(|(i, id)| (id, i as u32)))
+    }
+
+    /// Index `(id, value)` pairs: [`get`](Self::get) answers the value given with `id`.
+    pub fn from_pairs(pairs: impl Iterator<Item = (u32, u32)> + Clone) -> Self {
+        let max = pairs.clone().map(|(id, _)| id).max().unwrap_or(0);
         if max < DENSE_LIMIT {
             let mut slots = vec![u32::MAX; max as usize + 1];
-            for (i, id) in ids.enumerate() {
-                slots[id as usize] = i as u32;
+            for (id, value) in pairs {
+                slots[id as usize] = value;
             }
             IdIndex::Dense(slots)
         } else {
-            IdIndex::Sparse(ids.enumerate().map(|(i, id)| (id, i)).collect())
+            IdIndex::Sparse(pairs.map(|(id, value)| (id, value as usize)).collect())
         }
     }
 

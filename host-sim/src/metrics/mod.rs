@@ -45,9 +45,10 @@ use serde::{Deserialize, Serialize};
 
 pub use summary::{AgeOfInformation, DistanceBin, MetricsSummary};
 
-use history::TickHistory;
+use history::{or_into, set_bit, Slots, TickHistory};
 use ids::IdIndex;
 
+use crate::channel::Delivery;
 use crate::world::{Agent, AgentKind};
 
 /// Network-load levels ψ (`DESIGN.md` §1: 1 = no neighbours … 5 = congested).
@@ -102,19 +103,16 @@ pub struct SentCpm {
     pub agents: Vec<u32>,
 }
 
-/// One attempted reception of a message at one receiver within range.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Reception {
-    /// Index of the message: into the tick's `cpms` for CPMs; for BSMs, unused.
-    pub index: usize,
+/// One message sent this tick and every attempt to receive it.
+#[derive(Clone, Copy, Debug)]
+pub struct MessageReceptions<'a> {
     /// Sender station id.
     pub sender: u32,
-    /// Receiver station id.
-    pub receiver: u32,
-    /// Sender–receiver distance, metres.
-    pub distance_m: f32,
-    /// Whether it was received.
-    pub delivered: bool,
+    /// `Some(i)`: the message is the CPM `cpms[i]` of the tick; `None`: a BSM.
+    pub cpm: Option<usize>,
+    /// One attempt per receiver within range, as the channel made them: only `receiver`,
+    /// `distance_m` and `delivered` are read.
+    pub receptions: &'a [Delivery],
 }
 
 /// Everything the metrics need from one tick.
@@ -128,10 +126,8 @@ pub struct TickInput<'a> {
     pub vehicles: &'a [VehicleTick],
     /// The CPMs sent this tick.
     pub cpms: &'a [SentCpm],
-    /// Attempted CPM receptions (index into `cpms`).
-    pub cpm_receptions: &'a [Reception],
-    /// Attempted BSM receptions.
-    pub bsm_receptions: &'a [Reception],
+    /// Every message sent (BSMs and CPMs) with its attempted receptions.
+    pub messages: &'a [MessageReceptions<'a>],
     /// The channel load λ·s/(γ·τ) of this tick.
     pub channel_load: f64,
 }
@@ -167,9 +163,9 @@ pub struct TickRow {
     pub mean_psi: Option<f64>,
 }
 
-/// One vehicle's counts at one tick.
+/// One road user's counts at one tick, summed over the egos within the radius of it.
 #[derive(Clone, Debug, Default)]
-struct VehicleCounts {
+struct PairCounts {
     truth: u64,
     known: u64,
     known_local: u64,
@@ -184,6 +180,8 @@ pub struct Metrics {
     config: MetricsConfig,
     /// The receptions of the last `window_ticks` ticks, oldest first.
     history: VecDeque<TickHistory>,
+    /// The agents' bit columns in `history`.
+    slots: Slots,
     ticks: u64,
     ticks_with_vehicles: u64,
     vehicle_ticks: u64,
@@ -212,6 +210,7 @@ impl Metrics {
         Metrics {
             config,
             history: VecDeque::new(),
+            slots: Slots::default(),
             ticks: 0,
             ticks_with_vehicles: 0,
             vehicle_ticks: 0,
@@ -252,9 +251,13 @@ impl Metrics {
         {
             self.history.pop_front();
         }
-        self.history.push_back(TickHistory::new(input));
+        let ids: Vec<u32> = input.agents.iter().map(|a| a.id).collect();
+        let agent_slots = self.slots.update(t, &ids, w);
+        let slot_by_id = IdIndex::from_pairs(ids.iter().copied().zip(agent_slots.iter().copied()));
+        let (history, tally) = self.deliveries(input, &slot_by_id);
+        self.history.push_back(history);
 
-        let counts = self.evaluate(input);
+        let counts = self.evaluate(input, &agent_slots, &slot_by_id);
         let mut row = TickRow {
             tick: t,
             time_s: summary::round6(f64::from(t + 1) * 0.1),
@@ -263,8 +266,8 @@ impl Metrics {
             cpms: input.cpms.len(),
             objects: 0,
             cpm_bytes: 0,
-            cpm_receptions: 0,
-            cpm_delivered: 0,
+            cpm_receptions: tally.cpm_attempted,
+            cpm_delivered: tally.cpm_delivered,
             channel_load: summary::round6(input.channel_load),
             detection_ratio: None,
             ear: None,
@@ -274,20 +277,14 @@ impl Metrics {
             row.objects += u64::from(cpm.objects);
             row.cpm_bytes += u64::from(cpm.bytes);
         }
-        for r in input.cpm_receptions {
-            if let Some(bin) = self.bin(r.distance_m) {
-                row.cpm_receptions += 1;
-                self.bins_attempted[bin] += 1;
-                row.cpm_delivered += u64::from(r.delivered);
-                self.bins_delivered[bin] += u64::from(r.delivered);
-            }
+        for (total, add) in self.bins_attempted.iter_mut().zip(&tally.bins_attempted) {
+            *total += add;
         }
-        for r in input.bsm_receptions {
-            if r.distance_m <= self.config.prr_range_m {
-                self.bsm_attempted += 1;
-                self.bsm_delivered += u64::from(r.delivered);
-            }
+        for (total, add) in self.bins_delivered.iter_mut().zip(&tally.bins_delivered) {
+            *total += add;
         }
+        self.bsm_attempted += tally.bsm_attempted;
+        self.bsm_delivered += tally.bsm_delivered;
         let (mut truth, mut known, mut ear_known) = (0, 0, 0);
         for c in &counts {
             truth += c.truth;
@@ -334,108 +331,155 @@ impl Metrics {
         Some(((distance_m / self.config.prr_bin_m) as usize).min(last))
     }
 
-    /// Every connected vehicle against the ground truth within the evaluation radius.
-    fn evaluate(&self, input: &TickInput<'_>) -> Vec<VehicleCounts> {
+    /// This tick's deliveries: who learnt of what (the tick's [`TickHistory`]) and the PRR
+    /// tallies. Receptions at receivers that are not connected vehicles of the tick count for the
+    /// PRR only; knowledge is kept for connected vehicles that are agents of the tick, about
+    /// agents of the tick (CPM objects that are none are ignored), heard from senders that are
+    /// connected vehicles and agents of the tick.
+    fn deliveries(&self, input: &TickInput<'_>, slot_by_id: &IdIndex) -> (TickHistory, Tally) {
+        let mut history = TickHistory::new(input.tick, self.slots.len());
+        let words = history.words();
+        let station_slot = IdIndex::from_pairs(
+            input
+                .vehicles
+                .iter()
+                .filter_map(|v| slot_by_id.get(v.id).map(|s| (v.id, s as u32))),
+        );
+        // Per message, the receivers (as slots) it reached; in parallel over messages, each
+        // filling its own row, the tallies summed (integers: the split does not matter).
+        let bins = self.bins_attempted.len();
+        let mut reached = vec![0u64; input.messages.len() * words];
+        let tally = reached
+            .par_chunks_mut(words)
+            .zip(input.messages.par_iter())
+            .fold(
+                || Tally::new(bins),
+                |mut tally, (row, m)| {
+                    for d in m.receptions {
+                        if let Some(slot) = station_slot.get(d.receiver) {
+                            // No branch on the (coin-flip) outcome.
+                            if let Some(word) = row.get_mut(slot / 64) {
+                                *word |= u64::from(d.delivered) << (slot % 64);
+                            }
+                        }
+                        let delivered = u64::from(d.delivered);
+                        if m.cpm.is_some() {
+                            if let Some(bin) = self.bin(d.distance_m) {
+                                tally.cpm_attempted += 1;
+                                tally.cpm_delivered += delivered;
+                                tally.bins_attempted[bin] += 1;
+                                tally.bins_delivered[bin] += delivered;
+                            }
+                        } else if d.distance_m <= self.config.prr_range_m {
+                            tally.bsm_attempted += 1;
+                            tally.bsm_delivered += delivered;
+                        }
+                    }
+                    tally
+                },
+            )
+            .reduce(|| Tally::new(bins), Tally::merge);
+        for (m, receivers) in input.messages.iter().zip(reached.chunks_exact(words)) {
+            if let Some(sender) = station_slot.get(m.sender) {
+                history.add_heard(sender, receivers);
+            }
+            if let Some(cpm) = m.cpm.and_then(|i| input.cpms.get(i)) {
+                for &a in &cpm.agents {
+                    if let Some(slot) = slot_by_id.get(a) {
+                        history.add_known(slot, receivers);
+                    }
+                }
+            }
+        }
+        (history, tally)
+    }
+
+    /// Every road user of the tick against the connected vehicles within the evaluation radius
+    /// of it (the ego's own road user left out): counted per (ego, road user) pair, so the sums
+    /// are those of the definitions. `agent_slots` are the agents' slots (input order),
+    /// `slot_by_id` the same by id.
+    fn evaluate(
+        &self,
+        input: &TickInput<'_>,
+        agent_slots: &[u32],
+        slot_by_id: &IdIndex,
+    ) -> Vec<PairCounts> {
         let r2 = self.config.eval_radius_m * self.config.eval_radius_m;
         let t = input.tick;
         let window = self.aoi.len();
-        // Per window tick, newest first: each of this tick's agents' column in that tick's
-        // matrices (`NONE` when absent), looked up once for all egos. `heard` only for connected
-        // cars: only they send BSMs and CPMs.
-        const NONE: u32 = u32::MAX;
-        let column = |i: Option<usize>| i.map_or(NONE, |i| i as u32);
-        let columns: Vec<WindowTick<'_>> = self
+        let words = self.slots.len().div_ceil(64).max(1);
+        // Newest first, with their age at this tick.
+        let past: Vec<(usize, &TickHistory)> = self
             .history
             .iter()
             .rev()
-            .map(|h| WindowTick {
-                age: t.saturating_sub(h.tick),
-                history: h,
-                known: input
-                    .agents
-                    .iter()
-                    .map(|a| column(h.agent_column(a.id)))
-                    .collect(),
-                heard: input
-                    .agents
-                    .iter()
-                    .map(|a| match a.kind {
-                        AgentKind::ConnectedCar => column(h.index_of(a.id)),
-                        _ => NONE,
-                    })
-                    .collect(),
-            })
+            .map(|h| (t.saturating_sub(h.tick) as usize, h))
             .collect();
-        // This tick's agents: positions and ids in one compact array, and each agent's column
-        // in an id-indexed bit set of the ego's own detections.
+        // The egos: connected vehicles that are agents of the tick (others are not evaluated),
+        // with their position and slot; and per agent slot, the egos whose own cameras detect
+        // it this tick (ids that are no agent of the tick match none).
         let current = IdIndex::new(input.agents.iter().map(|a| a.id));
-        let own_column: Vec<u32> = input
-            .agents
-            .iter()
-            .map(|a| column(current.get(a.id)))
-            .collect();
-        let spots: Vec<(f32, f32, u32)> = input
-            .agents
-            .iter()
-            .map(|a| (a.pose.x, a.pose.y, a.id))
-            .collect();
-        let words = input.agents.len().div_ceil(64);
+        let mut egos: Vec<(f32, f32, u32, usize)> = Vec::with_capacity(input.vehicles.len());
+        let mut own = vec![0u64; self.slots.len() * words];
+        for v in input.vehicles {
+            let (Some(i), Some(ego_slot)) = (current.get(v.id), slot_by_id.get(v.id)) else {
+                continue;
+            };
+            let ego = &input.agents[i];
+            egos.push((ego.pose.x, ego.pose.y, v.id, ego_slot));
+            for &id in &v.detected {
+                if let Some(slot) = slot_by_id.get(id) {
+                    set_bit(own.get_mut(slot * words..).unwrap_or(&mut []), ego_slot);
+                }
+            }
+        }
         input
-            .vehicles
+            .agents
             .par_iter()
+            .zip(agent_slots.par_iter())
             .map_init(
-                || (Vec::new(), Vec::new()),
-                |(past, detected): &mut (Vec<_>, Vec<u64>), v| {
-                    let mut c = VehicleCounts {
-                        aoi: vec![0; window],
-                        ..VehicleCounts::default()
-                    };
-                    let Some(ego) = current.get(v.id).map(|i| &input.agents[i]) else {
-                        return c;
-                    };
-                    // The window ticks the ego was present in, with its row, newest first.
-                    past.clear();
-                    past.extend(
-                        columns
-                            .iter()
-                            .filter_map(|w| w.history.index_of(v.id).map(|row| (w, row))),
-                    );
-                    // Its own detections as a bit set by agent column (ids not among the agents
-                    // match none, as `contains` would).
-                    detected.clear();
-                    detected.resize(words, 0);
-                    for &id in &v.detected {
-                        if let Some(i) = current.get(id) {
-                            detected[i / 64] |= 1 << (i % 64);
+                || Bits::new(words),
+                |b: &mut Bits, (a, &slot)| {
+                    let slot = slot as usize;
+                    let mut c = PairCounts::default();
+                    b.clear();
+                    let (x, y) = (a.pose.x, a.pose.y);
+                    for &(ex, ey, id, ego_slot) in &egos {
+                        // Without a branch: about half the egos are within the radius.
+                        let (dx, dy) = (x - ex, y - ey);
+                        let far = dx * dx + dy * dy > r2;
+                        let near = id != a.id && !far;
+                        c.truth += u64::from(near);
+                        if let Some(word) = b.near.get_mut(ego_slot / 64) {
+                            *word |= u64::from(near) << (ego_slot % 64);
                         }
                     }
-                    let (ex, ey) = (ego.pose.x, ego.pose.y);
-                    for (ai, &(x, y, id)) in spots.iter().enumerate() {
-                        let (dx, dy) = (x - ex, y - ey);
-                        if id == v.id || dx * dx + dy * dy > r2 {
-                            continue;
+                    if c.truth == 0 {
+                        return c;
+                    }
+                    c.aoi = vec![0; window];
+                    // Newest first: an ego that first appears at age `age` had its newest CPM
+                    // report of this road user `age` ticks ago.
+                    for &(age, h) in &past {
+                        let mut fresh = 0;
+                        for (w, &k) in h.known_of(slot).iter().enumerate() {
+                            fresh += u64::from((k & !b.cpm[w] & b.near[w]).count_ones());
+                            b.cpm[w] |= k;
                         }
-                        c.truth += 1;
-                        let own = own_column[ai] as usize;
-                        let local = detected[own / 64] & (1 << (own % 64)) != 0;
-                        // The newest CPM within the window reporting the agent.
-                        let cpm_age = past
-                            .iter()
-                            .find(|(w, row)| {
-                                let col = w.known[ai];
-                                col != NONE && w.history.cpm_reported_at(*row, col as usize)
-                            })
-                            .map(|(w, _)| w.age);
-                        let heard = past.iter().any(|(w, row)| {
-                            let col = w.heard[ai];
-                            col != NONE && w.history.heard_from_at(*row, col as usize)
-                        });
-                        c.known_local += u64::from(local);
-                        c.known += u64::from(local || cpm_age.is_some());
-                        c.ear_known += u64::from(heard || cpm_age.is_some());
-                        if let Some(slot) = cpm_age.and_then(|age| c.aoi.get_mut(age as usize)) {
-                            *slot += 1;
+                        or_into(&mut b.heard, h.heard_of(slot));
+                        if let Some(n) = c.aoi.get_mut(age) {
+                            *n += fresh;
                         }
+                    }
+                    // Only connected cars send BSMs and CPMs: only they count as heard from.
+                    let heard_counts = u64::from(a.kind == AgentKind::ConnectedCar).wrapping_neg();
+                    let own = own.get(slot * words..(slot + 1) * words).unwrap_or(&[]);
+                    for (w, &near) in b.near.iter().enumerate() {
+                        let (mine, cpm) = (own.get(w).copied().unwrap_or(0), b.cpm[w]);
+                        c.known_local += u64::from((mine & near).count_ones());
+                        c.known += u64::from(((mine | cpm) & near).count_ones());
+                        c.ear_known +=
+                            u64::from((((b.heard[w] & heard_counts) | cpm) & near).count_ones());
                     }
                     c
                 },
@@ -449,15 +493,71 @@ impl Metrics {
     }
 }
 
-/// One window tick as [`Metrics::evaluate`] reads it.
-struct WindowTick<'h> {
-    /// Its age at the evaluated tick, ticks.
-    age: u32,
-    history: &'h TickHistory,
-    /// Per agent of the evaluated tick: its column in `history`'s CPM-knowledge matrix.
-    known: Vec<u32>,
-    /// Per agent of the evaluated tick: its station index in `history` (connected cars only).
-    heard: Vec<u32>,
+/// One road user's bit rows over ego slots in [`Metrics::evaluate`].
+struct Bits {
+    /// Egos within the radius.
+    near: Vec<u64>,
+    /// Egos that received a CPM reporting it within the window.
+    cpm: Vec<u64>,
+    /// Egos that heard from it (BSM or CPM) within the window.
+    heard: Vec<u64>,
+}
+
+impl Bits {
+    fn new(words: usize) -> Self {
+        Bits {
+            near: vec![0; words],
+            cpm: vec![0; words],
+            heard: vec![0; words],
+        }
+    }
+
+    fn clear(&mut self) {
+        for row in [&mut self.near, &mut self.cpm, &mut self.heard] {
+            row.fill(0);
+        }
+    }
+}
+
+/// One tick's PRR tallies.
+#[derive(Clone, Debug)]
+struct Tally {
+    cpm_attempted: u64,
+    cpm_delivered: u64,
+    bins_attempted: Vec<u64>,
+    bins_delivered: Vec<u64>,
+    bsm_attempted: u64,
+    bsm_delivered: u64,
+}
+
+impl Tally {
+    fn new(bins: usize) -> Self {
+        Tally {
+            cpm_attempted: 0,
+            cpm_delivered: 0,
+            bins_attempted: vec![0; bins],
+            bins_delivered: vec![0; bins],
+            bsm_attempted: 0,
+            bsm_delivered: 0,
+        }
+    }
+
+    fn merge(mut self, other: Tally) -> Tally {
+        self.cpm_attempted += other.cpm_attempted;
+        self.cpm_delivered += other.cpm_delivered;
+        add_into(&mut self.bins_attempted, &other.bins_attempted);
+        add_into(&mut self.bins_delivered, &other.bins_delivered);
+        self.bsm_attempted += other.bsm_attempted;
+        self.bsm_delivered += other.bsm_delivered;
+        self
+    }
+}
+
+/// `a += b` element by element.
+fn add_into(a: &mut [u64], b: &[u64]) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
+    }
 }
 
 /// `num / den`, `None` when `den` is 0.

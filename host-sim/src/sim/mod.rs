@@ -28,10 +28,10 @@ use civs_firmware::congestion;
 use civs_firmware::messages::{Bsm, Cpm};
 use rayon::prelude::*;
 
-use crate::channel::{Channel, Delivery, MessageKind, Station, TickOutcome, Transmission};
+use crate::channel::{Channel, MessageKind, Station, TickOutcome, Transmission};
 use crate::config::RunConfig;
 use crate::metrics::ids::IdMap;
-use crate::metrics::{Metrics, Reception, SentCpm, TickInput, TickRow, VehicleTick};
+use crate::metrics::{MessageReceptions, Metrics, SentCpm, TickInput, TickRow, VehicleTick};
 use crate::protocols::{ObuView, Protocol, ProtocolError};
 use crate::sensors::{sensing_rng, CameraConfig, Detection, SensingWorld, Truth};
 use crate::world::{Agent, AgentKind, Map, TrafficError, TrafficSource};
@@ -94,7 +94,6 @@ pub struct Simulation<'a> {
     tick: u32,
     stages: StageTimes,
     /// CPM and BSM receptions of the tick, kept to reuse their allocations.
-    reception_buffers: (Vec<Reception>, Vec<Reception>),
     /// The channel's outcome of the tick, kept to reuse its allocations.
     channel_outcome: TickOutcome,
 }
@@ -162,7 +161,6 @@ impl<'a> Simulation<'a> {
             seed: config.seed,
             tick: 0,
             stages: StageTimes::default(),
-            reception_buffers: (Vec::new(), Vec::new()),
             channel_outcome: TickOutcome::default(),
         })
     }
@@ -224,8 +222,15 @@ impl<'a> Simulation<'a> {
             .tick_into(t, &outgoing.tx, &stations, &mut outcome);
         self.stages.channel += lap(&mut clock);
 
-        let (cpm_receptions, bsm_receptions) =
-            self.deliver(t, &connected, &decided, &outgoing, &outcome);
+        let messages = messages(&outgoing, &outcome);
+        self.deliver(
+            t,
+            &connected,
+            &decided,
+            &outgoing,
+            &messages,
+            &outcome.received_bits,
+        );
         let vehicle_ticks: Vec<VehicleTick> = connected
             .iter()
             .zip(&decided)
@@ -247,11 +252,10 @@ impl<'a> Simulation<'a> {
             agents: &agents,
             vehicles: &vehicle_ticks,
             cpms: &outgoing.cpms,
-            cpm_receptions: &cpm_receptions,
-            bsm_receptions: &bsm_receptions,
+            messages: &messages,
             channel_load: outcome.mean_load,
         });
-        self.reception_buffers = (cpm_receptions, bsm_receptions);
+        drop(messages);
         self.channel_outcome = outcome;
         self.stages.metrics += lap(&mut clock);
         self.tick += 1;
@@ -347,169 +351,52 @@ impl<'a> Simulation<'a> {
         out
     }
 
-    /// Turn the channel's deliveries into receptions for the metrics and into next tick's
-    /// inboxes (messages, and received bits for ψ).
+    /// Turn the channel's deliveries into next tick's inboxes: the bits each vehicle received
+    /// (for ψ) and, for protocols that read them, the messages.
     fn deliver(
         &mut self,
         t: u32,
         connected: &[&Agent],
         decided: &[Decided],
         outgoing: &Outgoing,
-        outcome: &TickOutcome,
-    ) -> (Vec<Reception>, Vec<Reception>) {
-        for v in &mut self.vehicles {
+        messages: &[MessageReceptions<'_>],
+        received_bits: &[u64],
+    ) {
+        // The stations given to the channel are the connected vehicles, in order.
+        for (i, v) in self.vehicles.iter_mut().enumerate() {
             v.bsms.clear();
             v.cpms.clear();
-            v.received_bits = 0;
+            v.received_bits = received_bits.get(i).copied().unwrap_or(0);
         }
-        // Reused across ticks: tens of thousands of receptions a tick in dense traffic.
-        let (mut cpm_receptions, mut bsm_receptions) = std::mem::take(&mut self.reception_buffers);
         let reads: Vec<bool> = self
             .vehicles
             .iter()
             .map(|v| v.protocol.reads_received_messages())
             .collect();
         if !reads.iter().any(|&r| r) {
-            self.deliver_counts(outgoing, outcome, &mut cpm_receptions, &mut bsm_receptions);
-            return (cpm_receptions, bsm_receptions);
+            return;
         }
-        cpm_receptions.clear();
-        bsm_receptions.clear();
-        let starts = &outcome.starts;
-        for (tx_index, message) in outgoing.tx.iter().enumerate() {
-            let (Some(&start), Some(&end)) = (starts.get(tx_index), starts.get(tx_index + 1))
-            else {
-                break;
-            };
-            let Some(group) = outcome.deliveries.get(start..end) else {
-                continue;
-            };
-            let cpm_index = outgoing.tx_cpm.get(tx_index).copied().flatten();
-            let receptions = match message.kind {
-                MessageKind::Cpm => &mut cpm_receptions,
-                MessageKind::Bsm => &mut bsm_receptions,
-            };
-            let sender = message.sender;
-            let bits = u64::from(message.bits);
-            receptions.extend(group.iter().map(|delivery| Reception {
-                index: cpm_index.unwrap_or(0),
-                sender,
-                receiver: delivery.receiver,
-                distance_m: delivery.distance_m,
-                delivered: delivery.delivered,
-            }));
+        for (tx_index, (message, group)) in outgoing.tx.iter().zip(messages).enumerate() {
             let from = outgoing.tx_from[tx_index];
-            for delivery in group {
-                if !delivery.delivered || delivery.receiver == sender {
+            for delivery in group.receptions {
+                if !delivery.delivered || delivery.receiver == message.sender {
                     continue;
                 }
                 // The stations given to the channel are the connected vehicles, in order.
                 let rx = delivery.station as usize;
+                if !reads.get(rx).copied().unwrap_or(false) {
+                    continue;
+                }
                 let receiver = &mut self.vehicles[rx];
-                receiver.received_bits += bits;
-                if reads[rx] {
-                    match message.kind {
-                        MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
-                        MessageKind::Cpm => {
-                            if let Some(cpm) = decided[from].cpm.as_ref() {
-                                receiver.cpms.push(cpm.clone());
-                            }
+                match message.kind {
+                    MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
+                    MessageKind::Cpm => {
+                        if let Some(cpm) = decided[from].cpm.as_ref() {
+                            receiver.cpms.push(cpm.clone());
                         }
                     }
                 }
             }
-        }
-        (cpm_receptions, bsm_receptions)
-    }
-
-    /// [`deliver`](Self::deliver) when no protocol reads its messages: only the receptions and
-    /// the bits for ψ, in parallel over transmissions (each fills its own slice of the receptions;
-    /// the bits are integer sums, so the split does not matter).
-    fn deliver_counts(
-        &mut self,
-        outgoing: &Outgoing,
-        outcome: &TickOutcome,
-        cpm_receptions: &mut Vec<Reception>,
-        bsm_receptions: &mut Vec<Reception>,
-    ) {
-        let starts = &outcome.starts;
-        let groups: Vec<&[Delivery]> = (0..outgoing.tx.len())
-            .map_while(|k| {
-                let (start, end) = (*starts.get(k)?, *starts.get(k + 1)?);
-                Some(outcome.deliveries.get(start..end).unwrap_or(&[]))
-            })
-            .collect();
-        let (mut cpm_total, mut bsm_total) = (0, 0);
-        for (message, group) in outgoing.tx.iter().zip(&groups) {
-            match message.kind {
-                MessageKind::Cpm => cpm_total += group.len(),
-                MessageKind::Bsm => bsm_total += group.len(),
-            }
-        }
-        let blank = Reception {
-            index: 0,
-            sender: 0,
-            receiver: 0,
-            distance_m: 0.0,
-            delivered: false,
-        };
-        // Every element is overwritten below: last tick's stay in place of a fresh fill.
-        cpm_receptions.truncate(cpm_total);
-        cpm_receptions.resize(cpm_total, blank);
-        bsm_receptions.truncate(bsm_total);
-        bsm_receptions.resize(bsm_total, blank);
-        let (mut cpm_rest, mut bsm_rest) =
-            (cpm_receptions.as_mut_slice(), bsm_receptions.as_mut_slice());
-        let mut jobs = Vec::with_capacity(groups.len());
-        for (tx_index, group) in groups.iter().enumerate() {
-            let message = &outgoing.tx[tx_index];
-            let rest = match message.kind {
-                MessageKind::Cpm => &mut cpm_rest,
-                MessageKind::Bsm => &mut bsm_rest,
-            };
-            let (head, tail) = std::mem::take(rest).split_at_mut(group.len());
-            *rest = tail;
-            jobs.push((tx_index, *group, head));
-        }
-        let n = self.vehicles.len();
-        let bits = jobs
-            .into_par_iter()
-            .with_min_len(16)
-            .fold(
-                || vec![0u64; n],
-                |mut bits, (tx_index, group, out)| {
-                    let message = &outgoing.tx[tx_index];
-                    let index = outgoing.tx_cpm[tx_index].unwrap_or(0);
-                    let (sender, size) = (message.sender, u64::from(message.bits));
-                    for (r, delivery) in out.iter_mut().zip(group) {
-                        *r = Reception {
-                            index,
-                            sender,
-                            receiver: delivery.receiver,
-                            distance_m: delivery.distance_m,
-                            delivered: delivery.delivered,
-                        };
-                        // No branch on the (coin-flip) outcome. The stations given to the
-                        // channel are the connected vehicles, in order.
-                        let counts = delivery.delivered && delivery.receiver != sender;
-                        if let Some(b) = bits.get_mut(delivery.station as usize) {
-                            *b += size * u64::from(counts);
-                        }
-                    }
-                    bits
-                },
-            )
-            .reduce(
-                || vec![0u64; n],
-                |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(&b) {
-                        *x += y;
-                    }
-                    a
-                },
-            );
-        for (v, b) in self.vehicles.iter_mut().zip(bits) {
-            v.received_bits = b;
         }
     }
 
@@ -529,6 +416,22 @@ impl<'a> Simulation<'a> {
             self.vehicles.push(vehicle);
         }
     }
+}
+
+/// Every transmission of the tick with its deliveries (the channel groups them by transmission:
+/// `starts[k]..starts[k + 1]`), for the metrics.
+fn messages<'o>(outgoing: &Outgoing, outcome: &'o TickOutcome) -> Vec<MessageReceptions<'o>> {
+    let starts = &outcome.starts;
+    (0..outgoing.tx.len())
+        .map_while(|k| {
+            let (start, end) = (*starts.get(k)?, *starts.get(k + 1)?);
+            Some(MessageReceptions {
+                sender: outgoing.tx[k].sender,
+                cpm: outgoing.tx_cpm.get(k).copied().flatten(),
+                receptions: outcome.deliveries.get(start..end).unwrap_or(&[]),
+            })
+        })
+        .collect()
 }
 
 /// The OBU parameters of a run: the paper's, with the channel's γ and τ and one sensor
