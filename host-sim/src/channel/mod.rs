@@ -32,7 +32,7 @@ use std::hint::select_unpredictable;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::ids::IdMap;
+use crate::metrics::ids::{IdMap, IdSet};
 use crate::world::Point;
 use neighbours::Neighbourhood;
 
@@ -296,13 +296,20 @@ impl Channel {
             }
         };
         let senders = Neighbourhood::new(lambda_points);
+        let counted: IdSet<u32> = lambda_ids.iter().copied().collect();
         out.loads.clear();
         out.loads
             .par_extend(stations.par_iter().map_init(Vec::new, |scratch, st| {
-                let mut transmitters = 0u32;
-                senders.for_each_within(st.position, cfg.interference_m, scratch, |i, _| {
-                    transmitters += u32::from(lambda_ids[i as usize] != st.id);
-                });
+                let transmitters = if senders.all_within(st.position, cfg.interference_m) {
+                    // Every one of them (distinct ids) is within reach: no distances needed.
+                    lambda_ids.len() as u32 - u32::from(counted.contains(&st.id))
+                } else {
+                    let mut n = 0u32;
+                    senders.for_each_within(st.position, cfg.interference_m, scratch, |i, _| {
+                        n += u32::from(lambda_ids[i as usize] != st.id);
+                    });
+                    n
+                };
                 let load = load_term(transmitters, s, cfg);
                 ReceiverLoad {
                     receiver: st.id,

@@ -13,6 +13,8 @@ pub(super) struct Neighbourhood<'a> {
     grid: UniformGrid,
     /// Side of the points' bounding box, metres: queries at least this wide scan linearly.
     extent: f32,
+    /// The bounding box of the points, when every point is finite.
+    bounds: Option<(Point, Point)>,
 }
 
 impl<'a> Neighbourhood<'a> {
@@ -28,11 +30,28 @@ impl<'a> Neighbourhood<'a> {
             hi = (hi.0.max(p.0), hi.1.max(p.1));
         }
         let extent = (hi.0 - lo.0).max(hi.1 - lo.1).max(0.0);
+        let all_finite = points.iter().all(|p| p.0.is_finite() && p.1.is_finite());
         Neighbourhood {
             points,
             grid: UniformGrid::from_points(GRID_CELL_M, points),
             extent,
+            bounds: (all_finite && !points.is_empty()).then_some((lo, hi)),
         }
+    }
+
+    /// Whether [`for_each_within`](Self::for_each_within)`(centre, radius)` would report every
+    /// point: true when the farthest corner of the points' bounding box is within `radius`, with
+    /// a relative margin of 1e-9 that covers the rounding of each point's own squared distance
+    /// (coordinates are `f32`, so their differences and squares are exact in `f64`; only the
+    /// sum rounds). May answer false when every point is within after all.
+    pub fn all_within(&self, centre: Point, radius: f64) -> bool {
+        let Some((lo, hi)) = self.bounds else {
+            return false;
+        };
+        let (cx, cy) = (f64::from(centre.0), f64::from(centre.1));
+        let far = |a: f32, b: f32, c: f64| (f64::from(a) - c).abs().max((f64::from(b) - c).abs());
+        let (dx, dy) = (far(lo.0, hi.0, cx), far(lo.1, hi.1, cy));
+        dx * dx + dy * dy <= radius * radius * (1.0 - 1e-9)
     }
 
     /// Appends `(index, distance)` of every point within `radius` (inclusive) of `centre`, in
@@ -103,5 +122,23 @@ mod tests {
         n.within((1000.0, 0.0), 1500.0, &mut out, &mut scratch);
         assert_eq!(out.len(), 50);
         assert!(out.windows(2).all(|w| w[0].0 < w[1].0));
+    }
+
+    #[test]
+    fn all_within_needs_the_farthest_corner_of_the_box_in_reach() {
+        // Points spanning the box (0, 0)–(30, 40); from the origin the far corner is 50 m away.
+        let points = [(0.0, 0.0), (30.0, 0.0), (0.0, 40.0), (10.0, 10.0)];
+        let n = Neighbourhood::new(&points);
+        assert!(n.all_within((0.0, 0.0), 50.001));
+        // Exactly 50 m falls inside the margin: not claimed (the scan would still find all).
+        assert!(!n.all_within((0.0, 0.0), 50.0));
+        assert!(!n.all_within((0.0, 0.0), 49.0));
+        // From outside the box: the far corner (30, 40) is 50 m from (0, 0) and 60 m from (-6, -8).
+        assert!(!n.all_within((-6.0, -8.0), 59.9));
+        assert!(n.all_within((-6.0, -8.0), 60.01));
+        // A non-finite point is never within: never all.
+        let bad = [(0.0, 0.0), (f32::NAN, 1.0)];
+        assert!(!Neighbourhood::new(&bad).all_within((0.0, 0.0), 1e9));
+        assert!(!Neighbourhood::new(&[]).all_within((0.0, 0.0), 1e9));
     }
 }
