@@ -56,8 +56,23 @@ impl UniformGrid {
         let cell_m = cell_m.max(extent / MAX_CELLS_PER_AXIS as f32);
         let nx = (((hi.0 - lo.0) / cell_m) as usize + 1).min(MAX_CELLS_PER_AXIS);
         let ny = (((hi.1 - lo.1) / cell_m) as usize + 1).min(MAX_CELLS_PER_AXIS);
+        UniformGrid::with_cells(lo, cell_m, nx, ny, boxes)
+    }
+
+    /// The grid of `nx` × `ny` cells of side `cell_m` from `origin` holding `boxes` (the finite
+    /// ones; a box beyond the cells goes to the nearest cell).
+    fn with_cells(
+        origin: Point,
+        cell_m: f32,
+        nx: usize,
+        ny: usize,
+        boxes: &[(Point, Point)],
+    ) -> Self {
+        let finite = |b: &(Point, Point)| {
+            b.0 .0.is_finite() && b.0 .1.is_finite() && b.1 .0.is_finite() && b.1 .1.is_finite()
+        };
         let mut grid = UniformGrid {
-            origin: lo,
+            origin,
             cell_m,
             nx,
             ny,
@@ -152,6 +167,100 @@ impl UniformGrid {
                 );
             }
         }
+    }
+
+    /// Builds a grid over points on the cells of `lattice`: the same cell side, the origin moved
+    /// by whole cells, so this grid's cell `(ix, iy)` is `lattice`'s cell `(ix + dx, iy + dy)`
+    /// (extended beyond its bounds as needed); returns the grid and `(dx, dy)`. `None` when the
+    /// points would need more than [`MAX_CELLS_PER_AXIS`] cells along an axis (stray
+    /// coordinates): then [`from_points`](Self::from_points) is the fallback.
+    pub fn from_points_on(lattice: &UniformGrid, points: &[Point]) -> Option<(Self, (i64, i64))> {
+        let finite = |p: &&Point| p.0.is_finite() && p.1.is_finite();
+        let mut lo = (f32::INFINITY, f32::INFINITY);
+        let mut hi = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+        for p in points.iter().filter(finite) {
+            lo = (lo.0.min(p.0), lo.1.min(p.1));
+            hi = (hi.0.max(p.0), hi.1.max(p.1));
+        }
+        if lo.0 > hi.0 {
+            lo = lattice.origin;
+            hi = lattice.origin;
+        }
+        let cell_m = lattice.cell_m;
+        let whole = |x: f32, o: f32| ((x - o) / cell_m).floor();
+        let (dx, dy) = (whole(lo.0, lattice.origin.0), whole(lo.1, lattice.origin.1));
+        let cells = |h: f32, l: f32| ((h - l) / cell_m).floor() + 2.0;
+        let (nx, ny) = (cells(hi.0, lo.0).max(1.0), cells(hi.1, lo.1).max(1.0));
+        let limit = MAX_CELLS_PER_AXIS as f32;
+        if !(nx <= limit && ny <= limit && dx.abs() < 1e9 && dy.abs() < 1e9) {
+            return None;
+        }
+        let (nx, ny) = (nx as usize, ny as usize);
+        let origin = (
+            lattice.origin.0 + dx * cell_m,
+            lattice.origin.1 + dy * cell_m,
+        );
+        let boxes: Vec<(Point, Point)> = points.iter().map(|&p| (p, p)).collect();
+        let grid = UniformGrid::with_cells(origin, cell_m, nx, ny, &boxes);
+        Some((grid, (dx as i64, dy as i64)))
+    }
+
+    /// Calls `f(cell_min, cell_max, a_items, b_items)` for every cell of `a` that the box
+    /// `(min, max)` overlaps (cells beyond `a`'s bounds included) where `a` or `b` has items;
+    /// `b` lies on `a`'s cells, its cell `(ix, iy)` being `a`'s `(ix + offset.0, iy + offset.1)`
+    /// (see [`from_points_on`](Self::from_points_on)). The bounds are `a`'s cell's.
+    pub fn for_each_cell_pair(
+        a: &UniformGrid,
+        b: &UniformGrid,
+        offset: (i64, i64),
+        min: Point,
+        max: Point,
+        mut f: impl FnMut(Point, Point, &[u32], &[u32]),
+    ) {
+        if !(min.0 <= max.0 && min.1 <= max.1) {
+            return;
+        }
+        let cell = |x: f32, o: f32| ((x - o) / a.cell_m).floor();
+        // The box in `a`'s cell indices, cut to the cells either grid has (as floats first, so a
+        // far box cannot overflow).
+        let lo_x = (offset.0 as f32).min(0.0);
+        let lo_y = (offset.1 as f32).min(0.0);
+        let hi_x = (offset.0 as f32 + b.nx as f32).max(a.nx as f32) - 1.0;
+        let hi_y = (offset.1 as f32 + b.ny as f32).max(a.ny as f32) - 1.0;
+        let x0 = cell(min.0, a.origin.0).max(lo_x);
+        let x1 = cell(max.0, a.origin.0).min(hi_x);
+        let y0 = cell(min.1, a.origin.1).max(lo_y);
+        let y1 = cell(max.1, a.origin.1).min(hi_y);
+        if !(x0 <= x1 && y0 <= y1) {
+            return;
+        }
+        let (x0, x1, y0, y1) = (x0 as i64, x1 as i64, y0 as i64, y1 as i64);
+        for iy in y0..=y1 {
+            for ix in x0..=x1 {
+                let (ia, ib) = (
+                    a.cell_items(ix, iy),
+                    b.cell_items(ix - offset.0, iy - offset.1),
+                );
+                if ia.is_empty() && ib.is_empty() {
+                    continue;
+                }
+                let lo = (
+                    a.origin.0 + ix as f32 * a.cell_m,
+                    a.origin.1 + iy as f32 * a.cell_m,
+                );
+                f(lo, (lo.0 + a.cell_m, lo.1 + a.cell_m), ia, ib);
+            }
+        }
+    }
+
+    /// The items of cell `(ix, iy)`; none beyond the grid.
+    #[inline]
+    fn cell_items(&self, ix: i64, iy: i64) -> &[u32] {
+        if ix < 0 || iy < 0 || ix >= self.nx as i64 || iy >= self.ny as i64 {
+            return &[];
+        }
+        let c = iy as usize * self.nx + ix as usize;
+        &self.items[self.starts[c] as usize..self.starts[c + 1] as usize]
     }
 
     /// Appends every item whose box may overlap the disc of `radius` around `center`.

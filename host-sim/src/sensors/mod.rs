@@ -31,6 +31,7 @@ pub use geometry::{fast_atan2, segments_intersect, wrap_angle};
 pub use world_index::SensingWorld;
 
 use crate::world::Agent;
+use occlusion::ShapeId;
 
 /// What a detection really is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -109,7 +110,7 @@ impl SensingWorld {
         SCRATCH.with(|s| {
             let s = &mut *s.borrow_mut();
             self.visibility_indexed(ego, cfg, s);
-            self.detect(ego, cfg, &s.visible, rng)
+            self.detect(ego, cfg, &s.visible, &s.visible_ids, rng)
         })
     }
 
@@ -119,16 +120,17 @@ impl SensingWorld {
         ego: &Agent,
         cfg: &CameraConfig,
         visible: &[Visibility],
+        ids: &[ShapeId],
         rng: &mut impl Rng,
     ) -> Vec<Detection> {
         let mut out = Vec::with_capacity(visible.len());
-        for &v in visible {
+        for (&v, &id) in visible.iter().zip(ids) {
             let p = cfg.detection.probability(v.distance_m, v.visible_share);
             if rng.gen::<f32>() >= p {
                 continue;
             }
             let noise = cfg.noise.draw(v.distance_m, rng);
-            let Some(truth) = self.true_object(ego, v.truth) else {
+            let Some(truth) = self.true_object_of(ego, id, v.truth) else {
                 continue;
             };
             let object = PerceivedObject {

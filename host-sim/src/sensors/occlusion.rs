@@ -49,14 +49,49 @@ pub(super) const OBSTACLE_BIT: u32 = 1 << 31;
 
 /// The angular extent of an outline seen from the sensor, radians, unwrapped (`lo <= hi`), or
 /// `None` when it surrounds the sensor (every direction).
+#[cfg(test)]
 pub(super) fn angular_extent(
     sensor: Point,
     centre: Point,
     radius: f32,
     outline: &[Point],
 ) -> Option<(f32, f32)> {
-    let c = (centre.0 - sensor.0, centre.1 - sensor.1);
-    let d = (c.0 * c.0 + c.1 * c.1).sqrt();
+    angular_extent_at(sensor, Offset::new(sensor, centre), radius, outline)
+}
+
+/// The offset from the sensor to an outline's centre and its length: computed once per outline
+/// and shared by [`angular_extent_at`], [`circle_extent_at`] and [`min_distance_at`], which
+/// would otherwise each compute the same square root (the same float operations, so the same
+/// value: sharing it changes no bound).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Offset {
+    /// `centre − sensor`.
+    pub c: Point,
+    /// `|c|`.
+    pub d: f32,
+}
+
+impl Offset {
+    #[inline]
+    pub fn new(sensor: Point, centre: Point) -> Self {
+        let c = (centre.0 - sensor.0, centre.1 - sensor.1);
+        Offset {
+            c,
+            d: (c.0 * c.0 + c.1 * c.1).sqrt(),
+        }
+    }
+}
+
+/// The angular extent of an outline (as `angular_extent`, for the tests) with the centre's
+/// [`Offset`] already computed.
+#[inline]
+pub(super) fn angular_extent_at(
+    sensor: Point,
+    offset: Offset,
+    radius: f32,
+    outline: &[Point],
+) -> Option<(f32, f32)> {
+    let Offset { c, d } = offset;
     if d <= radius * 1.001 + 1e-3 {
         // The bounding circle holds the sensor. Large outlines may still not: use the vertices.
         if radius <= LARGE_RADIUS_M || d < 1e-3 {
@@ -64,7 +99,7 @@ pub(super) fn angular_extent(
         }
     }
     if radius <= LARGE_RADIUS_M || d > radius * 4.0 {
-        return circle_extent(sensor, centre, radius);
+        return circle_extent_at(offset, radius);
     }
     let theta = fast_atan2(c.1, c.0);
     // Exact: each edge sweeps the (signed, < π) angle between its end points; unwrap along the
@@ -92,11 +127,11 @@ pub(super) fn angular_extent(
     Some((theta + lo - ANGLE_PAD, theta + hi + ANGLE_PAD))
 }
 
-/// The angular extent of the disc of `radius` around `centre` seen from `sensor`, padded, or
-/// `None` when the disc holds the sensor.
-pub(super) fn circle_extent(sensor: Point, centre: Point, radius: f32) -> Option<(f32, f32)> {
-    let c = (centre.0 - sensor.0, centre.1 - sensor.1);
-    let d = (c.0 * c.0 + c.1 * c.1).sqrt();
+/// The angular extent of the disc of `radius` around the centre at `offset` from the sensor,
+/// padded, or `None` when the disc holds the sensor.
+#[inline]
+pub(super) fn circle_extent_at(offset: Offset, radius: f32) -> Option<(f32, f32)> {
+    let Offset { c, d } = offset;
     if d <= radius * 1.001 + 1e-3 {
         return None;
     }
@@ -113,9 +148,21 @@ pub(super) fn circle_extent(sensor: Point, centre: Point, radius: f32) -> Option
 
 /// Lower bound of the distance from `sensor` to an outline (exact for large outlines, the
 /// bounding-circle bound for small ones), minus a small pad.
+#[cfg(test)]
 pub(super) fn min_distance(sensor: Point, centre: Point, radius: f32, outline: &[Point]) -> f32 {
-    let (dx, dy) = (centre.0 - sensor.0, centre.1 - sensor.1);
-    let bound = (dx * dx + dy * dy).sqrt() - radius;
+    min_distance_at(sensor, Offset::new(sensor, centre), radius, outline)
+}
+
+/// The lower bound of `min_distance` (for the tests) with the centre's [`Offset`] already
+/// computed.
+#[inline]
+pub(super) fn min_distance_at(
+    sensor: Point,
+    offset: Offset,
+    radius: f32,
+    outline: &[Point],
+) -> f32 {
+    let bound = offset.d - radius;
     if radius <= LARGE_RADIUS_M || outline.is_empty() {
         return (bound - DISTANCE_PAD).max(0.0);
     }

@@ -11,8 +11,8 @@ use super::grid::UniformGrid;
 use core::f32::consts::{PI, TAU};
 
 use super::occlusion::{
-    angular_extent, bin_range, circle_extent, min_distance, AngularIndex, Occluder, ShapeId,
-    OBSTACLE_BIT,
+    angular_extent_at, bin_range, circle_extent_at, min_distance_at, AngularIndex, Occluder,
+    Offset, ShapeId, OBSTACLE_BIT,
 };
 use super::{Truth, Visibility, FURNITURE};
 use crate::world::{Agent, Map, Point};
@@ -157,12 +157,19 @@ fn agent_corners(agent: &Agent) -> [Point; 4] {
 pub struct SensingWorld {
     statics: Vec<StaticShape>,
     static_grid: UniformGrid,
-    /// The buildings only (for the horizon); item `i` is `statics[i]`, furniture left out.
-    building_grid: UniformGrid,
+    /// Indices into `statics` of the buildings (for the horizon), furniture left out. A town has
+    /// a few dozen, so each observer tests every one's bounding circle directly: cheaper than a
+    /// grid query, which lists a building once per cell it overlaps.
+    buildings: Vec<u32>,
     agents: Vec<Agent>,
     agent_shapes: Vec<AgentShape>,
     agent_by_id: HashMap<u32, usize>,
+    /// No two agents of this tick share an id (so `agent_by_id` inverts the agent index).
+    unique_agent_ids: bool,
     agent_grid: UniformGrid,
+    /// When `agent_grid` lies on the cells of `static_grid`: its cell `(ix, iy)` is the static
+    /// grid's `(ix + dx, iy + dy)`, so one test per cell serves both (see `visibility_indexed`).
+    agent_cells_offset: Option<(i64, i64)>,
     max_agent_radius: f32,
 }
 
@@ -171,7 +178,6 @@ pub struct SensingWorld {
 pub(super) struct Scratch {
     near_agents: Vec<u32>,
     near_statics: Vec<u32>,
-    candidates: Vec<u32>,
     stamps: Stamps,
     items: Vec<(Occluder, Option<(i64, i64)>)>,
     targets: Vec<ShapeId>,
@@ -179,6 +185,8 @@ pub(super) struct Scratch {
     index: AngularIndex,
     /// The result of the last [`SensingWorld::visibility_indexed`].
     pub(super) visible: Vec<Visibility>,
+    /// The shape of each of `visible`, in the same order.
+    pub(super) visible_ids: Vec<ShapeId>,
 }
 
 /// A camera's view in the world frame for one observer: centre direction, half-angle, range.
@@ -287,21 +295,19 @@ impl SensingWorld {
             .map(|o| StaticShape::new(o.outline.clone(), o.class == Some(FURNITURE)))
             .collect();
         let boxes: Vec<(Point, Point)> = statics.iter().map(|s| s.shape.bounding_box()).collect();
-        // Furniture gets a non-finite box in the building grid, which leaves it out.
-        let nowhere = ((f32::NAN, f32::NAN), (f32::NAN, f32::NAN));
-        let building_boxes: Vec<(Point, Point)> = statics
-            .iter()
-            .zip(&boxes)
-            .map(|(s, b)| if s.detectable { nowhere } else { *b })
+        let buildings = (0..statics.len() as u32)
+            .filter(|&i| !statics[i as usize].detectable)
             .collect();
         SensingWorld {
             static_grid: UniformGrid::from_boxes(GRID_CELL_M, &boxes),
-            building_grid: UniformGrid::from_boxes(GRID_CELL_M, &building_boxes),
+            buildings,
             statics,
             agents: Vec::new(),
             agent_shapes: Vec::new(),
             agent_by_id: HashMap::new(),
+            unique_agent_ids: true,
             agent_grid: UniformGrid::from_points(GRID_CELL_M, &[]),
+            agent_cells_offset: None,
             max_agent_radius: 0.0,
         }
     }
@@ -324,8 +330,13 @@ impl SensingWorld {
         self.agent_by_id.clear();
         self.agent_by_id
             .extend(agents.iter().enumerate().map(|(i, a)| (a.id, i)));
+        self.unique_agent_ids = self.agent_by_id.len() == agents.len();
         let centres: Vec<Point> = self.agent_shapes.iter().map(|s| s.centre).collect();
-        self.agent_grid = UniformGrid::from_points(GRID_CELL_M, &centres);
+        (self.agent_grid, self.agent_cells_offset) =
+            match UniformGrid::from_points_on(&self.static_grid, &centres) {
+                Some((grid, offset)) => (grid, Some(offset)),
+                None => (UniformGrid::from_points(GRID_CELL_M, &centres), None),
+            };
     }
 
     /// The road users given to the last [`update`](Self::update).
@@ -400,14 +411,20 @@ impl SensingWorld {
         let range = view.max_range;
         let ego_index = self.agent_by_id.get(&ego.id).copied();
         // The building horizon first, then how far the cameras reach per bin.
+        //
+        // Only buildings whose bounding circle comes within `range` (plus a metre against
+        // rounding) are added. That changes no answer: the horizon bound an edge gives a bin is
+        // the larger crossing distance of the bin's boundary rays with the edge itself (see
+        // `horizon.rs`), so a building wholly beyond `range` only gives bounds beyond `range`.
+        // A bound beyond `range` decides nothing: corners farther than `range` are never tested
+        // against the horizon, and a bin's reach is the lesser of the horizon and a camera range
+        // (at most `range`), so the reach is the same with or without it.
         s.index.horizon.clear();
-        s.candidates.clear();
-        self.building_grid
-            .query_radius(sensor, range, &mut s.candidates);
-        s.stamps.next_pass(self.statics.len());
-        for &i in &s.candidates {
+        for &i in &self.buildings {
             let st = &self.statics[i as usize];
-            if view.may_see(st.shape.centre, st.shape.radius) && s.stamps.first(i) {
+            let (dx, dy) = (st.shape.centre.0 - sensor.0, st.shape.centre.1 - sensor.1);
+            let near = range + st.shape.radius + 1.0;
+            if dx * dx + dy * dy <= near * near && view.may_see(st.shape.centre, st.shape.radius) {
                 let outline = &st.shape.outline;
                 s.index
                     .horizon
@@ -428,36 +445,61 @@ impl SensingWorld {
             if !view.may_see(centre, radius) {
                 return false;
             }
-            let (dx, dy) = (centre.0 - sensor.0, centre.1 - sensor.1);
-            let dmin = (dx * dx + dy * dy).sqrt() - radius;
-            dmin <= range
-                && dmin <= horizon.reach_over(bin_range(circle_extent(sensor, centre, radius)))
+            let offset = Offset::new(sensor, centre);
+            let dmin = offset.d - radius;
+            dmin <= range && dmin <= horizon.reach_over(bin_range(circle_extent_at(offset, radius)))
         };
         s.stamps.next_pass(self.statics.len());
         let (near_statics, stamps) = (&mut s.near_statics, &mut s.stamps);
         near_statics.clear();
-        let (qmin, qmax) = (
-            (sensor.0 - range, sensor.1 - range),
-            (sensor.0 + range, sensor.1 + range),
-        );
-        self.static_grid.for_each_cell(qmin, qmax, |lo, hi, items| {
-            if cell_survives(lo, hi, 0.01) {
-                near_statics.extend(items.iter().filter(|&&i| stamps.first(i)));
-            }
-        });
-        s.near_agents.clear();
-        let pad = self.max_agent_radius + 0.01;
-        let query = range + self.max_agent_radius;
-        let (qmin, qmax) = (
-            (sensor.0 - query, sensor.1 - query),
-            (sensor.0 + query, sensor.1 + query),
-        );
         let near_agents = &mut s.near_agents;
-        self.agent_grid.for_each_cell(qmin, qmax, |lo, hi, items| {
-            if cell_survives(lo, hi, pad) {
-                near_agents.extend(items.iter().filter(|&&i| Some(i as usize) != ego_index));
-            }
-        });
+        near_agents.clear();
+        // Agents are listed by their centre: their cells are padded by the largest agent radius
+        // and queried that much farther out.
+        let agent_pad = self.max_agent_radius + 0.01;
+        let query = range + self.max_agent_radius;
+        if let Some(offset) = self.agent_cells_offset {
+            // Both grids on the same cells: one test per cell. A cell holding agents is tested
+            // with the agents' (larger) pad, and its statics are taken if it survives that: a
+            // static taken in excess is only a candidate that the item tests below drop, so the
+            // answer is the same. The box is a metre wider than the agents' query against
+            // rounding at its edges (again only more candidates).
+            let query = query + 1.0;
+            UniformGrid::for_each_cell_pair(
+                &self.static_grid,
+                &self.agent_grid,
+                offset,
+                (sensor.0 - query, sensor.1 - query),
+                (sensor.0 + query, sensor.1 + query),
+                |lo, hi, statics, agents| {
+                    let pad = if agents.is_empty() { 0.01 } else { agent_pad };
+                    if cell_survives(lo, hi, pad) {
+                        near_statics.extend(statics.iter().filter(|&&i| stamps.first(i)));
+                        near_agents
+                            .extend(agents.iter().filter(|&&i| Some(i as usize) != ego_index));
+                    }
+                },
+            );
+        } else {
+            let (qmin, qmax) = (
+                (sensor.0 - range, sensor.1 - range),
+                (sensor.0 + range, sensor.1 + range),
+            );
+            self.static_grid.for_each_cell(qmin, qmax, |lo, hi, items| {
+                if cell_survives(lo, hi, 0.01) {
+                    near_statics.extend(items.iter().filter(|&&i| stamps.first(i)));
+                }
+            });
+            let (qmin, qmax) = (
+                (sensor.0 - query, sensor.1 - query),
+                (sensor.0 + query, sensor.1 + query),
+            );
+            self.agent_grid.for_each_cell(qmin, qmax, |lo, hi, items| {
+                if cell_survives(lo, hi, agent_pad) {
+                    near_agents.extend(items.iter().filter(|&&i| Some(i as usize) != ego_index));
+                }
+            });
+        }
 
         // Occluders (and target candidates): everything near enough to cut a ray of length
         // <= range and not wholly beyond the horizon.
@@ -470,13 +512,14 @@ impl SensingWorld {
             .chain(s.near_statics.iter().map(|&i| ShapeId(i | OBSTACLE_BIT)));
         for id in ids {
             let shape = self.shape(id);
-            let dmin = min_distance(sensor, shape.centre, shape.radius, shape.outline);
+            let offset = Offset::new(sensor, shape.centre);
+            let dmin = min_distance_at(sensor, offset, shape.radius, shape.outline);
             if dmin > range {
                 continue;
             }
-            let bins = bin_range(angular_extent(
+            let bins = bin_range(angular_extent_at(
                 sensor,
-                shape.centre,
+                offset,
                 shape.radius,
                 shape.outline,
             ));
@@ -500,6 +543,7 @@ impl SensingWorld {
 
         let out = &mut s.visible;
         out.clear();
+        s.visible_ids.clear();
         let index = &s.index;
         s.targets.sort_unstable();
         for &id in &s.targets {
@@ -507,7 +551,10 @@ impl SensingWorld {
             let blocked = |corner: Point, angle: f32, distance: f32| {
                 index.blocked(sensor, corner, angle, distance, id, |o| self.outline(o))
             };
-            out.extend(self.target_visibility(&view, id, truth, blocked));
+            if let Some(v) = self.target_visibility(&view, id, truth, blocked) {
+                out.push(v);
+                s.visible_ids.push(id);
+            }
         }
     }
 
@@ -559,9 +606,33 @@ impl SensingWorld {
     /// The noiseless report of `truth` as seen from `ego` (its vehicle frame, confidence 100);
     /// `None` if `truth` names no agent of this tick or no obstacle of the map.
     pub fn true_object(&self, ego: &Agent, truth: Truth) -> Option<PerceivedObject> {
+        let index = match truth {
+            Truth::Agent(id) => *self.agent_by_id.get(&id)?,
+            Truth::Obstacle(i) => i,
+        };
+        self.true_object_at(ego, truth, index)
+    }
+
+    /// [`true_object`](Self::true_object) of the shape `id` that `truth` names, without looking
+    /// the agent up by its id when the ids of this tick are unique (then the shape's index is the
+    /// one the lookup finds; with repeated ids the lookup finds the last, so it is kept).
+    pub(super) fn true_object_of(
+        &self,
+        ego: &Agent,
+        id: ShapeId,
+        truth: Truth,
+    ) -> Option<PerceivedObject> {
+        if id.0 & OBSTACLE_BIT == 0 && !self.unique_agent_ids {
+            return self.true_object(ego, truth);
+        }
+        self.true_object_at(ego, truth, (id.0 & !OBSTACLE_BIT) as usize)
+    }
+
+    /// The report of `truth`, which is `agents[index]` or `statics[index]`.
+    fn true_object_at(&self, ego: &Agent, truth: Truth, index: usize) -> Option<PerceivedObject> {
         let (centre, heading, speed, length, width, class) = match truth {
-            Truth::Agent(id) => {
-                let a = self.agents.get(*self.agent_by_id.get(&id)?)?;
+            Truth::Agent(_) => {
+                let a = self.agents.get(index)?;
                 (
                     (a.pose.x, a.pose.y),
                     a.pose.heading,
@@ -571,8 +642,8 @@ impl SensingWorld {
                     a.kind.class(),
                 )
             }
-            Truth::Obstacle(i) => {
-                let s = self.statics.get(i)?;
+            Truth::Obstacle(_) => {
+                let s = self.statics.get(index)?;
                 (s.centre, s.heading, 0.0, s.length, s.width, FURNITURE)
             }
         };
