@@ -278,7 +278,8 @@ fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
     );
     let st = &result.stages;
     println!(
-        "stages (wall s): traffic {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}",
+        "stages (wall s; a tick's metrics run alongside the next tick's traffic and sensing, so \
+         they overlap): traffic {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}",
         st.traffic.as_secs_f64(),
         st.sensing.as_secs_f64(),
         st.protocols.as_secs_f64(),

@@ -81,24 +81,74 @@ struct Vehicle<'a> {
 }
 
 /// A running simulation.
+///
+/// A tick's metrics are computed alongside the next tick's traffic and cameras (they depend on
+/// nothing the metrics compute), so the two cores have work while either is serial; the results
+/// are those of running them one after the other.
 pub struct Simulation<'a> {
-    traffic: Box<dyn TrafficSource + 'a>,
-    sensing: SensingWorld,
-    cameras: CameraConfig,
+    front: Front<'a>,
     channel: Channel,
     obu: ObuConfig,
     factory: ProtocolFactory<'a>,
     vehicles: Vec<Vehicle<'a>>,
     metrics: Metrics,
-    seed: u64,
     tick: u32,
+    /// Ticks of the run: the tick after the last is not sensed ahead.
+    ticks: u32,
     stages: StageTimes,
-    /// CPM and BSM receptions of the tick, kept to reuse their allocations.
+    /// The next tick's traffic and cameras, when already computed.
+    ahead: Option<Result<Option<Sensed>, SimError>>,
     /// The channel's outcome of the tick, kept to reuse its allocations.
     channel_outcome: TickOutcome,
 }
 
+/// The traffic source and the cameras: everything a tick needs before the protocols decide.
+struct Front<'a> {
+    traffic: Box<dyn TrafficSource + 'a>,
+    sensing: SensingWorld,
+    cameras: CameraConfig,
+    seed: u64,
+}
+
+/// One tick's road users and what the connected vehicles' cameras detect.
+struct Sensed {
+    agents: Vec<Agent>,
+    /// Per connected vehicle, in the order of `agents`.
+    detections: Vec<Vec<Detection>>,
+}
+
+impl Front<'_> {
+    /// Tick `t`'s traffic step and cameras; `Ok(None)` when the traffic source ended.
+    fn sense(&mut self, t: u32, stages: &mut StageTimes) -> Result<Option<Sensed>, SimError> {
+        let mut clock = Instant::now();
+        let agents: Vec<Agent> = match self.traffic.step(0.1) {
+            Ok(agents) => agents.to_vec(),
+            Err(TrafficError::Ended { .. }) => return Ok(None),
+            Err(source) => return Err(SimError::Traffic { tick: t, source }),
+        };
+        stages.traffic += lap(&mut clock);
+        self.sensing.update(&agents);
+        let (sensing, cameras, seed) = (&self.sensing, &self.cameras, self.seed);
+        let detections = agents
+            .par_iter()
+            .filter(|a| a.kind == AgentKind::ConnectedCar)
+            .map(|ego| {
+                let mut rng = sensing_rng(seed, t, ego.id);
+                let mut detections = sensing.sense(ego, cameras, &mut rng);
+                // Stable: equal distances keep the sensor's order.
+                detections.sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m));
+                detections.truncate(MAX_OBJECTS);
+                detections
+            })
+            .collect();
+        stages.sensing += lap(&mut clock);
+        Ok(Some(Sensed { agents, detections }))
+    }
+}
+
 /// Wall time spent in each stage of the loop (for `civs bench sim`; never in `metrics.json`).
+/// A tick's metrics run alongside the next tick's traffic and sensing: their times overlap, and
+/// the stages add up to more than the run's wall time.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimes {
     /// Traffic source steps.
@@ -150,24 +200,28 @@ impl<'a> Simulation<'a> {
             .map_err(|e| SimError::Channel(e.to_string()))?;
         let obu = obu_config(config);
         Ok(Simulation {
-            traffic,
-            sensing: SensingWorld::new(map),
-            cameras: config.sensors.clone(),
+            front: Front {
+                traffic,
+                sensing: SensingWorld::new(map),
+                cameras: config.sensors.clone(),
+                seed: config.seed,
+            },
             channel,
             obu,
             factory,
             vehicles: Vec::new(),
             metrics: Metrics::new(config.metrics),
-            seed: config.seed,
             tick: 0,
+            ticks: config.ticks(),
             stages: StageTimes::default(),
+            ahead: None,
             channel_outcome: TickOutcome::default(),
         })
     }
 
     /// The traffic source's description.
     pub fn traffic_description(&self) -> String {
-        self.traffic.describe()
+        self.front.traffic.describe()
     }
 
     /// The metrics so far.
@@ -188,24 +242,20 @@ impl<'a> Simulation<'a> {
     /// Simulate one tick. `Ok(None)` when the traffic source ended (end of an FCD trace).
     pub fn step(&mut self) -> Result<Option<TickRow>, SimError> {
         let t = self.tick;
-        let mut clock = Instant::now();
-        let agents: Vec<Agent> = match self.traffic.step(0.1) {
-            Ok(agents) => agents.to_vec(),
-            Err(TrafficError::Ended { .. }) => return Ok(None),
-            Err(source) => return Err(SimError::Traffic { tick: t, source }),
+        let sensed = match self.ahead.take() {
+            Some(ahead) => ahead?,
+            None => self.front.sense(t, &mut self.stages)?,
         };
-        self.stages.traffic += lap(&mut clock);
-
-        self.sensing.update(&agents);
+        let Some(Sensed { agents, detections }) = sensed else {
+            return Ok(None);
+        };
+        let mut clock = Instant::now();
         let connected: Vec<&Agent> = agents
             .iter()
             .filter(|a| a.kind == AgentKind::ConnectedCar)
             .collect();
         self.align_vehicles(&connected);
-        let sensed = self.sense_all(t, &connected);
-        self.stages.sensing += lap(&mut clock);
-
-        let decided = self.decide_all(t, &connected, sensed);
+        let decided = self.decide_all(t, &connected, detections);
         self.stages.protocols += lap(&mut clock);
 
         let outgoing = self.transmissions(&connected, &decided);
@@ -247,36 +297,32 @@ impl<'a> Simulation<'a> {
                 psi: d.psi,
             })
             .collect();
-        let row = self.metrics.record_tick(&TickInput {
+        let input = TickInput {
             tick: t,
             agents: &agents,
             vehicles: &vehicle_ticks,
             cpms: &outgoing.cpms,
             messages: &messages,
             channel_load: outcome.mean_load,
+        };
+        self.stages.metrics += lap(&mut clock);
+        // This tick's metrics, and meanwhile the next tick's traffic and cameras.
+        let (metrics, front, stages) = (&mut self.metrics, &mut self.front, &mut self.stages);
+        let (mut row, mut metrics_time) = (None, Duration::ZERO);
+        let ahead = rayon::in_place_scope(|scope| {
+            scope.spawn(|_| {
+                let started = Instant::now();
+                row = Some(metrics.record_tick(&input));
+                metrics_time = started.elapsed();
+            });
+            (t + 1 < self.ticks).then(|| front.sense(t + 1, stages))
         });
+        self.stages.metrics += metrics_time;
+        self.ahead = ahead;
         drop(messages);
         self.channel_outcome = outcome;
-        self.stages.metrics += lap(&mut clock);
         self.tick += 1;
-        Ok(Some(row))
-    }
-
-    /// Every connected vehicle's detections, nearest first, at most what a CPM can carry. In
-    /// parallel; each vehicle's draws come from its own (seed, tick, vehicle) stream.
-    fn sense_all(&self, t: u32, connected: &[&Agent]) -> Vec<Vec<Detection>> {
-        let (sensing, cameras, seed) = (&self.sensing, &self.cameras, self.seed);
-        connected
-            .par_iter()
-            .map(|ego| {
-                let mut rng = sensing_rng(seed, t, ego.id);
-                let mut detections = sensing.sense(ego, cameras, &mut rng);
-                // Stable: equal distances keep the sensor's order.
-                detections.sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m));
-                detections.truncate(MAX_OBJECTS);
-                detections
-            })
-            .collect()
+        Ok(row)
     }
 
     /// Every connected vehicle's protocol decision on what its OBU knows, in parallel.
