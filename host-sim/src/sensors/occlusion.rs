@@ -110,8 +110,9 @@ pub(super) fn angular_extent_at(
     };
     let first = rel(outline.first()?);
     let (mut lo, mut hi, mut cum, mut prev) = (first, first, first, first);
-    for v in outline.iter().skip(1).chain(core::iter::once(&outline[0])) {
-        let phi = rel(v);
+    // Back to the first vertex at the end: its direction is `first` again (the same value).
+    let rest = outline[1..].iter().map(rel);
+    for phi in rest.chain(core::iter::once(first)) {
         let step = wrap_angle(phi - prev);
         if step.abs() >= PI - 1e-4 {
             return None; // an edge passes (almost) through the sensor
@@ -166,16 +167,19 @@ pub(super) fn min_distance_at(
     if radius <= LARGE_RADIUS_M || outline.is_empty() {
         return (bound - DISTANCE_PAD).max(0.0);
     }
+    // The least squared distance, then one square root: the square root is correctly rounded,
+    // hence monotonic, so this is the least of the edges' distances to the last bit.
     let mut best = f32::INFINITY;
     let mut prev = outline[outline.len() - 1];
     for &next in outline {
-        best = best.min(point_segment_distance(sensor, prev, next));
+        best = best.min(point_segment_distance_squared(sensor, prev, next));
         prev = next;
     }
-    (best.max(bound) - DISTANCE_PAD).max(0.0)
+    (best.sqrt().max(bound) - DISTANCE_PAD).max(0.0)
 }
 
-fn point_segment_distance(p: Point, a: Point, b: Point) -> f32 {
+/// The squared distance from `p` to the segment `a`–`b`.
+fn point_segment_distance_squared(p: Point, a: Point, b: Point) -> f32 {
     let (ex, ey) = (b.0 - a.0, b.1 - a.1);
     let len2 = ex * ex + ey * ey;
     let t = if len2 > 0.0 {
@@ -184,7 +188,7 @@ fn point_segment_distance(p: Point, a: Point, b: Point) -> f32 {
         0.0
     };
     let (qx, qy) = (a.0 + t * ex - p.0, a.1 + t * ey - p.1);
-    (qx * qx + qy * qy).sqrt()
+    qx * qx + qy * qy
 }
 
 /// The bin of a direction `angle` in `[-π, π]`.
@@ -286,6 +290,13 @@ impl AngularIndex {
 
     /// Whether the segment from `sensor` to `corner` (at `angle`, `distance` from the sensor) meets
     /// an occluder other than `target`; `outline(id)` gives an occluder's outline.
+    ///
+    /// `last_blocker` is the occluder that blocked the previous corner of the same target, if
+    /// any: it is tried first (the corners of a target are near each other, and one car often
+    /// hides all of them), and updated. It is an occluder other than the target, so its cutting
+    /// the segment is a line of sight blocked whatever the bins say; when it does not, the scan
+    /// of the bin decides as without it.
+    #[allow(clippy::too_many_arguments)]
     pub fn blocked<'a>(
         &self,
         sensor: Point,
@@ -293,11 +304,18 @@ impl AngularIndex {
         angle: f32,
         distance: f32,
         target: ShapeId,
+        last_blocker: &mut Option<ShapeId>,
         outline: impl Fn(ShapeId) -> &'a [Point],
     ) -> bool {
         let b = bin_of(angle);
         if distance > self.horizon.distance_at(b) {
             return true; // behind a building edge that covers the whole bin
+        }
+        let tried = *last_blocker;
+        if let Some(o) = tried {
+            if segment_hits_outline(sensor, corner, outline(o)) {
+                return true;
+            }
         }
         let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);
         for &i in &self.entries[s..e] {
@@ -305,7 +323,11 @@ impl AngularIndex {
             if occ.min_distance > distance {
                 break; // nearest first: nothing farther can cut the segment
             }
-            if occ.id != target && segment_hits_outline(sensor, corner, outline(occ.id)) {
+            if occ.id != target
+                && Some(occ.id) != tried
+                && segment_hits_outline(sensor, corner, outline(occ.id))
+            {
+                *last_blocker = Some(occ.id);
                 return true;
             }
         }
@@ -367,12 +389,39 @@ mod tests {
         let mut index = AngularIndex::default();
         index.rebuild(&[(occ, bin_range(ext))]);
         let get = |id: ShapeId| outlines[id.0 as usize].as_slice();
-        assert!(index.blocked((0.0, 0.0), (10.0, 0.0), 0.0, 10.0, ShapeId(7), get));
+        let mut last = None;
+        assert!(index.blocked(
+            (0.0, 0.0),
+            (10.0, 0.0),
+            0.0,
+            10.0,
+            ShapeId(7),
+            &mut last,
+            get
+        ));
+        assert_eq!(last, Some(ShapeId(0)));
         // Same ray, but the wall is the target itself.
-        assert!(!index.blocked((0.0, 0.0), (10.0, 0.0), 0.0, 10.0, ShapeId(0), get));
-        // Stops short of the wall.
-        assert!(!index.blocked((0.0, 0.0), (3.0, 0.0), 0.0, 3.0, ShapeId(7), get));
+        let mut none = None;
+        assert!(!index.blocked(
+            (0.0, 0.0),
+            (10.0, 0.0),
+            0.0,
+            10.0,
+            ShapeId(0),
+            &mut none,
+            get
+        ));
+        // Stops short of the wall (the last blocker tried first does not change that).
+        assert!(!index.blocked((0.0, 0.0), (3.0, 0.0), 0.0, 3.0, ShapeId(7), &mut last, get));
         // Other direction.
-        assert!(!index.blocked((0.0, 0.0), (0.0, 10.0), PI / 2.0, 10.0, ShapeId(7), get));
+        assert!(!index.blocked(
+            (0.0, 0.0),
+            (0.0, 10.0),
+            PI / 2.0,
+            10.0,
+            ShapeId(7),
+            &mut last,
+            get
+        ));
     }
 }

@@ -378,7 +378,7 @@ impl SensingWorld {
         view: &View,
         target: ShapeId,
         truth: Truth,
-        blocked: impl Fn(Point, f32, f32) -> bool,
+        mut blocked: impl FnMut(Point, f32, f32) -> bool,
     ) -> Option<Visibility> {
         let sensor = view.sensor;
         let shape = self.shape(target);
@@ -445,9 +445,11 @@ impl SensingWorld {
             if !view.may_see(centre, radius) {
                 return false;
             }
+            // `max_reach` (at most `range`) bounds the reach of any bins, as for the items below.
             let offset = Offset::new(sensor, centre);
             let dmin = offset.d - radius;
-            dmin <= range && dmin <= horizon.reach_over(bin_range(circle_extent_at(offset, radius)))
+            dmin <= horizon.max_reach
+                && dmin <= horizon.reach_over(bin_range(circle_extent_at(offset, radius)))
         };
         s.stamps.next_pass(self.statics.len());
         let (near_statics, stamps) = (&mut s.near_statics, &mut s.stamps);
@@ -502,7 +504,11 @@ impl SensingWorld {
         }
 
         // Occluders (and target candidates): everything near enough to cut a ray of length
-        // <= range and not wholly beyond the horizon.
+        // <= range and not wholly beyond the horizon. The cheap cuts first: an outline wholly
+        // behind the sensor (ahead-only rig; as for the cells above), then one beyond the
+        // farthest reach of any bin, which is beyond the reach of its own bins too (a maximum
+        // over fewer bins is no larger; and no reach exceeds `range`, the farthest camera).
+        let max_reach = s.index.horizon.max_reach;
         s.items.clear();
         s.targets.clear();
         let ids = s
@@ -512,9 +518,12 @@ impl SensingWorld {
             .chain(s.near_statics.iter().map(|&i| ShapeId(i | OBSTACLE_BIT)));
         for id in ids {
             let shape = self.shape(id);
+            if !view.may_see(shape.centre, shape.radius) {
+                continue;
+            }
             let offset = Offset::new(sensor, shape.centre);
             let dmin = min_distance_at(sensor, offset, shape.radius, shape.outline);
-            if dmin > range {
+            if dmin > max_reach {
                 continue;
             }
             let bins = bin_range(angular_extent_at(
@@ -548,8 +557,18 @@ impl SensingWorld {
         s.targets.sort_unstable();
         for &id in &s.targets {
             let truth = self.truth_of(id);
+            let mut last_blocker = None;
             let blocked = |corner: Point, angle: f32, distance: f32| {
-                index.blocked(sensor, corner, angle, distance, id, |o| self.outline(o))
+                let outline = |o| self.outline(o);
+                index.blocked(
+                    sensor,
+                    corner,
+                    angle,
+                    distance,
+                    id,
+                    &mut last_blocker,
+                    outline,
+                )
             };
             if let Some(v) = self.target_visibility(&view, id, truth, blocked) {
                 out.push(v);
