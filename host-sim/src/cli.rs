@@ -177,7 +177,10 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
         } => bench_sim(&run),
         Command::Plot(args) => crate::plot::plot(&args.runs, &args.out),
         Command::Defaults => {
-            print!("{DEFAULTS_HEADER}{}", RunConfig::default().to_toml()?);
+            print_out(&format!(
+                "{DEFAULTS_HEADER}{}",
+                RunConfig::default().to_toml()?
+            ))?;
             Ok(())
         }
     }
@@ -267,24 +270,35 @@ fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
     } else {
         "release build"
     };
-    println!(
-        "civs bench sim: {} {} vehicles, {}, {} s simulated in {:.3} s wall = {:.1}× real time",
-        r.map, r.vehicles, r.protocol, r.sim_seconds, r.wall_seconds, speed
-    );
-    println!(
-        "machine: {}; {build}; rayon threads: {}",
-        machine_description(),
-        rayon::current_num_threads()
-    );
     let st = &result.stages;
-    println!(
-        "stages (wall s; a tick's metrics run alongside the next tick's traffic and sensing, so \
-         they overlap): traffic {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}",
+    print_out(&format!(
+        "civs bench sim: {} {} vehicles, {}, {} s simulated in {:.3} s wall = {:.1}× real time\n\
+         machine: {}; {build}; rayon threads: {}\n\
+         stages (wall s; a tick's metrics run alongside the next tick's traffic and sensing, so \
+         they overlap): traffic {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}\n",
+        r.map,
+        r.vehicles,
+        r.protocol,
+        r.sim_seconds,
+        r.wall_seconds,
+        speed,
+        machine_description(),
+        rayon::current_num_threads(),
         st.traffic.as_secs_f64(),
         st.sensing.as_secs_f64(),
         st.protocols.as_secs_f64(),
         st.channel.as_secs_f64(),
         st.metrics.as_secs_f64()
-    );
-    Ok(())
+    ))
+}
+
+/// Writes `text` to standard output; a closed pipe (`civs bench sim | head -1`) ends the output
+/// quietly instead of failing.
+fn print_out(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        written => written.context("cannot write to standard output"),
+    }
 }
