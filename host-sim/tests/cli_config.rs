@@ -257,3 +257,19 @@ fn an_etsi_object_age_of_zero_is_refused_with_its_key() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_reader_that_stops_early_ends_the_output_without_a_panic() {
+    // `civs defaults | head -0`: the reading end is closed before civs writes anything, so every
+    // write fails with a broken pipe.
+    let (reader, writer) = std::io::pipe().expect("a pipe");
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_civs"))
+        .arg("defaults")
+        .stdout(writer)
+        .output()
+        .expect("civs runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {stderr}", out.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
