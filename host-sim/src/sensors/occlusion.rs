@@ -154,6 +154,22 @@ pub(super) fn min_distance(sensor: Point, centre: Point, radius: f32, outline: &
     min_distance_at(sensor, Offset::new(sensor, centre), radius, outline)
 }
 
+/// Whether an outline of bounding radius `radius` gets its bounds from its vertices (the exact
+/// extent and distance of [`angular_extent_at`] and [`min_distance_at`]) rather than from its
+/// bounding circle.
+#[inline]
+pub(super) fn is_large(radius: f32) -> bool {
+    radius > LARGE_RADIUS_M
+}
+
+/// The bounding-circle lower bound of the distance to an outline: what [`min_distance_at`]
+/// gives a small outline, and never more than it gives a large one (it takes the larger of this
+/// and the exact distance).
+#[inline]
+pub(super) fn circle_distance_at(offset: Offset, radius: f32) -> f32 {
+    (offset.d - radius - DISTANCE_PAD).max(0.0)
+}
+
 /// The lower bound of `min_distance` (for the tests) with the centre's [`Offset`] already
 /// computed.
 #[inline]
@@ -165,7 +181,7 @@ pub(super) fn min_distance_at(
 ) -> f32 {
     let bound = offset.d - radius;
     if radius <= LARGE_RADIUS_M || outline.is_empty() {
-        return (bound - DISTANCE_PAD).max(0.0);
+        return circle_distance_at(offset, radius);
     }
     // The least squared distance, then one square root: the square root is correctly rounded,
     // hence monotonic, so this is the least of the edges' distances to the last bit.

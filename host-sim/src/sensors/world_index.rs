@@ -11,14 +11,14 @@ use super::grid::UniformGrid;
 use core::f32::consts::{PI, TAU};
 
 use super::occlusion::{
-    angular_extent_at, bin_range, circle_extent_at, min_distance_at, AngularIndex, Occluder,
-    Offset, ShapeId, OBSTACLE_BIT,
+    angular_extent_at, bin_range, circle_distance_at, circle_extent_at, is_large, min_distance_at,
+    AngularIndex, Occluder, Offset, ShapeId, OBSTACLE_BIT,
 };
 use super::{Truth, Visibility, FURNITURE};
 use crate::world::{Agent, Map, Point};
 
 /// Grid cell side for static obstacles and agents, metres.
-const GRID_CELL_M: f32 = 20.0;
+const GRID_CELL_M: f32 = 30.0;
 
 /// An outline with its bounding circle.
 #[derive(Clone, Debug)]
@@ -522,6 +522,19 @@ impl SensingWorld {
                 continue;
             }
             let offset = Offset::new(sensor, shape.centre);
+            if is_large(shape.radius) {
+                // A building: its exact bounds cost an angle and a division per vertex, so its
+                // bounding circle is tried first. The circle's distance is at most the exact
+                // one, and its extent holds the exact one (both padded alike; the circle's
+                // half-angle bound exceeds the true half-angle by more than the angle errors
+                // whenever the exact extent is used, d <= 4 r), so its bins hold the exact bins
+                // and their reach is no less: beyond the circle's reach, beyond the exact one.
+                let near = circle_distance_at(offset, shape.radius);
+                let circle_bins = bin_range(circle_extent_at(offset, shape.radius));
+                if near > max_reach || near > s.index.horizon.reach_over(circle_bins) {
+                    continue;
+                }
+            }
             let dmin = min_distance_at(sensor, offset, shape.radius, shape.outline);
             if dmin > max_reach {
                 continue;
