@@ -131,3 +131,35 @@ fn indexed_visibility_equals_all_pairs_on_300_random_scenes() {
     // The scenes are not trivial: many objects were seen in total.
     assert!(compared > 2_000, "only {compared} visible objects compared");
 }
+
+#[test]
+fn indexed_visibility_equals_all_pairs_with_a_road_user_far_astray() {
+    // One agent a thousand kilometres away: the agents no longer fit on the obstacles' grid
+    // cells, and the index falls back to a grid of its own.
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let mut compared = 0;
+    for scene in 0..40 {
+        let (map, mut agents) = random_scene(&mut rng);
+        let mut stray = agents[0];
+        stray.id = 999;
+        stray.pose.x = 1.0e6;
+        agents.push(stray);
+        let mut world = SensingWorld::new(&map);
+        world.update(&agents);
+        let cfg = CameraConfig::default();
+        for ego in agents
+            .iter()
+            .filter(|a| a.kind == AgentKind::ConnectedCar)
+            .take(5)
+        {
+            let fast = world.visibility(ego, &cfg);
+            assert_eq!(
+                fast,
+                world.visibility_brute_force(ego, &cfg),
+                "scene {scene}"
+            );
+            compared += fast.len();
+        }
+    }
+    assert!(compared > 100, "only {compared} visible objects compared");
+}

@@ -315,6 +315,44 @@ mod tests {
     }
 
     #[test]
+    fn points_on_another_grids_cells_are_visited_in_those_cells() {
+        let boxes = [((0.0, 0.0), (25.0, 3.0)), ((47.0, 41.0), (48.0, 42.0))];
+        let statics = UniformGrid::from_boxes(10.0, &boxes);
+        // Points left of, inside and right of the static grid's cells.
+        let points = [(-31.0, 5.0), (4.0, 4.0), (47.5, 41.5), (95.0, -12.0)];
+        let (agents, offset) = UniformGrid::from_points_on(&statics, &points).unwrap();
+        let mut seen = Vec::new();
+        UniformGrid::for_each_cell_pair(
+            &statics,
+            &agents,
+            offset,
+            (-100.0, -100.0),
+            (200.0, 200.0),
+            |lo, hi, a, b| {
+                for &i in b {
+                    let p = points[i as usize];
+                    // Each point lies in the cell it is reported with (up to rounding).
+                    assert!(p.0 >= lo.0 - 1e-3 && p.0 <= hi.0 + 1e-3, "{p:?} {lo:?}");
+                    assert!(p.1 >= lo.1 - 1e-3 && p.1 <= hi.1 + 1e-3, "{p:?} {lo:?}");
+                    seen.push(i);
+                }
+                // The static grid's own cells and items.
+                let mut own = Vec::new();
+                statics.for_each_cell(lo, lo, |l, _, items| {
+                    if l == lo {
+                        own.extend_from_slice(items);
+                    }
+                });
+                assert_eq!(a, &own[..], "{lo:?}");
+            },
+        );
+        seen.sort_unstable();
+        assert_eq!(seen, vec![0, 1, 2, 3]);
+        // Stray coordinates would need too many cells: no grid on these cells.
+        assert!(UniformGrid::from_points_on(&statics, &[(0.0, 0.0), (1e7, 0.0)]).is_none());
+    }
+
+    #[test]
     fn non_finite_boxes_are_never_found_and_empty_grids_answer_nothing() {
         let grid = UniformGrid::from_points(10.0, &[(f32::NAN, 0.0), (5.0, 5.0)]);
         let mut out = Vec::new();
