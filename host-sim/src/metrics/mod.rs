@@ -266,8 +266,8 @@ impl Metrics {
             cpms: input.cpms.len(),
             objects: 0,
             cpm_bytes: 0,
-            cpm_receptions: tally.cpm_attempted,
-            cpm_delivered: tally.cpm_delivered,
+            cpm_receptions: tally.bins.iter().map(|b| b.0).sum(),
+            cpm_delivered: tally.bins.iter().map(|b| b.1).sum(),
             channel_load: summary::round6(input.channel_load),
             detection_ratio: None,
             ear: None,
@@ -277,11 +277,9 @@ impl Metrics {
             row.objects += u64::from(cpm.objects);
             row.cpm_bytes += u64::from(cpm.bytes);
         }
-        for (total, add) in self.bins_attempted.iter_mut().zip(&tally.bins_attempted) {
-            *total += add;
-        }
-        for (total, add) in self.bins_delivered.iter_mut().zip(&tally.bins_delivered) {
-            *total += add;
+        for (i, &(attempted, delivered)) in tally.bins.iter().enumerate() {
+            self.bins_attempted[i] += attempted;
+            self.bins_delivered[i] += delivered;
         }
         self.bsm_attempted += tally.bsm_attempted;
         self.bsm_delivered += tally.bsm_delivered;
@@ -362,17 +360,22 @@ impl Metrics {
                                 *word |= u64::from(d.delivered) << (slot % 64);
                             }
                         }
-                        let delivered = u64::from(d.delivered);
-                        if m.cpm.is_some() {
+                    }
+                    if m.cpm.is_some() {
+                        for d in m.receptions {
                             if let Some(bin) = self.bin(d.distance_m) {
-                                tally.cpm_attempted += 1;
-                                tally.cpm_delivered += delivered;
-                                tally.bins_attempted[bin] += 1;
-                                tally.bins_delivered[bin] += delivered;
+                                if let Some((attempted, delivered)) = tally.bins.get_mut(bin) {
+                                    *attempted += 1;
+                                    *delivered += u64::from(d.delivered);
+                                }
                             }
-                        } else if d.distance_m <= self.config.prr_range_m {
-                            tally.bsm_attempted += 1;
-                            tally.bsm_delivered += delivered;
+                        }
+                    } else {
+                        let range = self.config.prr_range_m;
+                        for d in m.receptions {
+                            let within = d.distance_m <= range;
+                            tally.bsm_attempted += u64::from(within);
+                            tally.bsm_delivered += u64::from(within & d.delivered);
                         }
                     }
                     tally
@@ -522,10 +525,8 @@ impl Bits {
 /// One tick's PRR tallies.
 #[derive(Clone, Debug)]
 struct Tally {
-    cpm_attempted: u64,
-    cpm_delivered: u64,
-    bins_attempted: Vec<u64>,
-    bins_delivered: Vec<u64>,
+    /// Per distance bin: CPM receptions attempted, delivered.
+    bins: Vec<(u64, u64)>,
     bsm_attempted: u64,
     bsm_delivered: u64,
 }
@@ -533,30 +534,20 @@ struct Tally {
 impl Tally {
     fn new(bins: usize) -> Self {
         Tally {
-            cpm_attempted: 0,
-            cpm_delivered: 0,
-            bins_attempted: vec![0; bins],
-            bins_delivered: vec![0; bins],
+            bins: vec![(0, 0); bins],
             bsm_attempted: 0,
             bsm_delivered: 0,
         }
     }
 
     fn merge(mut self, other: Tally) -> Tally {
-        self.cpm_attempted += other.cpm_attempted;
-        self.cpm_delivered += other.cpm_delivered;
-        add_into(&mut self.bins_attempted, &other.bins_attempted);
-        add_into(&mut self.bins_delivered, &other.bins_delivered);
+        for (a, b) in self.bins.iter_mut().zip(&other.bins) {
+            a.0 += b.0;
+            a.1 += b.1;
+        }
         self.bsm_attempted += other.bsm_attempted;
         self.bsm_delivered += other.bsm_delivered;
         self
-    }
-}
-
-/// `a += b` element by element.
-fn add_into(a: &mut [u64], b: &[u64]) {
-    for (x, y) in a.iter_mut().zip(b) {
-        *x += y;
     }
 }
 
