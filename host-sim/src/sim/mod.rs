@@ -82,9 +82,9 @@ struct Vehicle<'a> {
 
 /// A running simulation.
 ///
-/// A tick's metrics are computed alongside the next tick's traffic and cameras (they depend on
-/// nothing the metrics compute), so the two cores have work while either is serial; the results
-/// are those of running them one after the other.
+/// A tick's channel, inbox deliveries and metrics run alongside the next tick's traffic and
+/// cameras (which depend on none of them), so the cores have work while either side is serial;
+/// the results are those of running them one after the other.
 pub struct Simulation<'a> {
     front: Front<'a>,
     channel: Channel,
@@ -147,8 +147,8 @@ impl Front<'_> {
 }
 
 /// Wall time spent in each stage of the loop (for `civs bench sim`; never in `metrics.json`).
-/// A tick's metrics run alongside the next tick's traffic and sensing: their times overlap, and
-/// the stages add up to more than the run's wall time.
+/// A tick's channel and metrics run alongside the next tick's traffic and sensing: their times
+/// overlap, and the stages add up to more than the run's wall time.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimes {
     /// Traffic source steps.
@@ -268,58 +268,47 @@ impl<'a> Simulation<'a> {
             .collect();
         // Reused across ticks: the deliveries of a dense tick are megabytes.
         let mut outcome = std::mem::take(&mut self.channel_outcome);
-        self.channel
-            .tick_into(t, &outgoing.tx, &stations, &mut outcome);
         self.stages.channel += lap(&mut clock);
 
-        let messages = messages(&outgoing, &outcome);
-        self.deliver(
-            t,
-            &connected,
-            &decided,
-            &outgoing,
-            &messages,
-            &outcome.received_bits,
-        );
-        let vehicle_ticks: Vec<VehicleTick> = connected
-            .iter()
-            .zip(&decided)
-            .map(|(ego, d)| VehicleTick {
-                id: ego.id,
-                detected: d
-                    .detections
-                    .iter()
-                    .filter_map(|det| match det.truth {
-                        Truth::Agent(id) => Some(id),
-                        Truth::Obstacle(_) => None,
-                    })
-                    .collect(),
-                psi: d.psi,
-            })
-            .collect();
-        let input = TickInput {
-            tick: t,
-            agents: &agents,
-            vehicles: &vehicle_ticks,
-            cpms: &outgoing.cpms,
-            messages: &messages,
-            channel_load: outcome.mean_load,
-        };
-        self.stages.metrics += lap(&mut clock);
-        // This tick's metrics, and meanwhile the next tick's traffic and cameras.
-        let (metrics, front, stages) = (&mut self.metrics, &mut self.front, &mut self.stages);
-        let (mut row, mut metrics_time) = (None, Duration::ZERO);
+        // The channel, the inboxes and the metrics of this tick, and meanwhile the next tick's
+        // traffic and cameras (which need none of them).
+        let (channel, vehicles, metrics) = (&self.channel, &mut self.vehicles, &mut self.metrics);
+        let (front, more) = (&mut self.front, t + 1 < self.ticks);
+        let (mut row, mut channel_time, mut metrics_time) = (None, Duration::ZERO, Duration::ZERO);
+        let mut ahead_stages = StageTimes::default();
         let ahead = rayon::in_place_scope(|scope| {
             scope.spawn(|_| {
-                let started = Instant::now();
-                row = Some(metrics.record_tick(&input));
-                metrics_time = started.elapsed();
+                let mut clock = Instant::now();
+                channel.tick_into(t, &outgoing.tx, &stations, &mut outcome);
+                channel_time = lap(&mut clock);
+                let messages = messages(&outgoing, &outcome);
+                Self::deliver(
+                    vehicles,
+                    t,
+                    &connected,
+                    &decided,
+                    &outgoing,
+                    &messages,
+                    &outcome.received_bits,
+                );
+                let vehicle_ticks = vehicle_ticks(&connected, &decided);
+                row = Some(metrics.record_tick(&TickInput {
+                    tick: t,
+                    agents: &agents,
+                    vehicles: &vehicle_ticks,
+                    cpms: &outgoing.cpms,
+                    messages: &messages,
+                    channel_load: outcome.mean_load,
+                }));
+                metrics_time = lap(&mut clock);
             });
-            (t + 1 < self.ticks).then(|| front.sense(t + 1, stages))
+            more.then(|| front.sense(t + 1, &mut ahead_stages))
         });
+        self.stages.channel += channel_time;
         self.stages.metrics += metrics_time;
+        self.stages.traffic += ahead_stages.traffic;
+        self.stages.sensing += ahead_stages.sensing;
         self.ahead = ahead;
-        drop(messages);
         self.channel_outcome = outcome;
         self.tick += 1;
         Ok(row)
@@ -400,7 +389,7 @@ impl<'a> Simulation<'a> {
     /// Turn the channel's deliveries into next tick's inboxes: the bits each vehicle received
     /// (for ψ) and, for protocols that read them, the messages.
     fn deliver(
-        &mut self,
+        vehicles: &mut [Vehicle<'_>],
         t: u32,
         connected: &[&Agent],
         decided: &[Decided],
@@ -409,13 +398,12 @@ impl<'a> Simulation<'a> {
         received_bits: &[u64],
     ) {
         // The stations given to the channel are the connected vehicles, in order.
-        for (i, v) in self.vehicles.iter_mut().enumerate() {
+        for (i, v) in vehicles.iter_mut().enumerate() {
             v.bsms.clear();
             v.cpms.clear();
             v.received_bits = received_bits.get(i).copied().unwrap_or(0);
         }
-        let reads: Vec<bool> = self
-            .vehicles
+        let reads: Vec<bool> = vehicles
             .iter()
             .map(|v| v.protocol.reads_received_messages())
             .collect();
@@ -433,7 +421,7 @@ impl<'a> Simulation<'a> {
                 if !reads.get(rx).copied().unwrap_or(false) {
                     continue;
                 }
-                let receiver = &mut self.vehicles[rx];
+                let receiver = &mut vehicles[rx];
                 match message.kind {
                     MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
                     MessageKind::Cpm => {
@@ -462,6 +450,26 @@ impl<'a> Simulation<'a> {
             self.vehicles.push(vehicle);
         }
     }
+}
+
+/// What the metrics need of each connected vehicle: the road users behind its detections, ψ.
+fn vehicle_ticks(connected: &[&Agent], decided: &[Decided]) -> Vec<VehicleTick> {
+    connected
+        .iter()
+        .zip(decided)
+        .map(|(ego, d)| VehicleTick {
+            id: ego.id,
+            detected: d
+                .detections
+                .iter()
+                .filter_map(|det| match det.truth {
+                    Truth::Agent(id) => Some(id),
+                    Truth::Obstacle(_) => None,
+                })
+                .collect(),
+            psi: d.psi,
+        })
+        .collect()
 }
 
 /// Every transmission of the tick with its deliveries (the channel groups them by transmission:
