@@ -1,5 +1,7 @@
 //! Plane geometry of line of sight: segment–outline intersection and cheap angles.
 
+use std::hint::select_unpredictable;
+
 use crate::world::Point;
 
 /// `a × b`, the z component of the cross product.
@@ -93,24 +95,21 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     if ax == 0.0 && ay == 0.0 {
         return 0.0;
     }
-    let (num, den) = if ay <= ax { (ay, ax) } else { (ax, ay) };
+    // Selects, not branches: the octant of a ray is a coin flip to the branch predictor.
+    let le = ay <= ax;
+    let (num, den) = (
+        select_unpredictable(le, ay, ax),
+        select_unpredictable(le, ax, ay),
+    );
     let t = num / den;
     let t2 = t * t;
     // atan(t) on [0, 1], error below 1.1e-5 rad (Abramowitz & Stegun 4.4.49-style fit).
-    let mut a = t
+    let a = t
         * (0.999_866
             + t2 * (-0.330_299_5 + t2 * (0.180_141 + t2 * (-0.085_133 + t2 * 0.020_835_1))));
-    if ay > ax {
-        a = FRAC_PI_2 - a;
-    }
-    if x < 0.0 {
-        a = PI - a;
-    }
-    if y < 0.0 {
-        -a
-    } else {
-        a
-    }
+    let a = select_unpredictable(ay > ax, FRAC_PI_2 - a, a);
+    let a = select_unpredictable(x < 0.0, PI - a, a);
+    select_unpredictable(y < 0.0, -a, a)
 }
 
 /// `⌊x⌋` as an integer, inline (the library `floorf` is an out-of-line call here); for |x| < 2⁶³.
