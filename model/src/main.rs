@@ -4,6 +4,7 @@
 //!   weights, for tests and bring-up only;
 //! - `civs-model inspect PATH`: print a blob's header and validate it (exit code 1 if invalid).
 
+use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -57,13 +58,15 @@ fn random_blob(seed: u64, out: &PathBuf, no_float: bool, states: usize) -> anyho
     let blob =
         civs_model::random_blob(seed, states, !no_float).context("quantising the random model")?;
     std::fs::write(out, &blob).with_context(|| format!("writing {}", out.display()))?;
-    println!(
+    let mut text = String::new();
+    writeln!(
+        text,
         "wrote {} ({} bytes, {}) from RANDOM weights, seed {seed}: for tests and bring-up only",
         out.display(),
         blob.len(),
         if no_float { "int8 only" } else { "int8 + f32" },
-    );
-    Ok(())
+    )?;
+    print_out(&text)
 }
 
 fn inspect(path: &PathBuf) -> anyhow::Result<ExitCode> {
@@ -76,10 +79,16 @@ fn inspect(path: &PathBuf) -> anyhow::Result<ExitCode> {
         }
     };
     let h = plan.header();
-    println!("{}: valid CIVS model blob", path.display());
-    println!("  magic     {:?}", String::from_utf8_lossy(&format::MAGIC));
-    println!("  version   {}", h.version);
-    println!(
+    let mut text = String::new();
+    writeln!(text, "{}: valid CIVS model blob", path.display())?;
+    writeln!(
+        text,
+        "  magic     {:?}",
+        String::from_utf8_lossy(&format::MAGIC)
+    )?;
+    writeln!(text, "  version   {}", h.version)?;
+    writeln!(
+        text,
         "  flags     {:#06x} ({})",
         h.flags,
         if plan.has_float() {
@@ -87,10 +96,13 @@ fn inspect(path: &PathBuf) -> anyhow::Result<ExitCode> {
         } else {
             "int8 only"
         }
-    );
-    println!("  length    {} bytes", h.len);
-    println!("  crc32     {:#010x}", h.crc);
-    println!("  layers (int8 MACs per forward, padded taps included: {TOTAL_MACS})");
+    )?;
+    writeln!(text, "  length    {} bytes", h.len)?;
+    writeln!(text, "  crc32     {:#010x}", h.crc)?;
+    writeln!(
+        text,
+        "  layers (int8 MACs per forward, padded taps included: {TOTAL_MACS})"
+    )?;
     for (shape, a) in LAYERS.iter().zip(h.activations.iter()) {
         let kind = match shape.kind {
             LayerKind::Conv => format!(
@@ -99,7 +111,8 @@ fn inspect(path: &PathBuf) -> anyhow::Result<ExitCode> {
             ),
             LayerKind::Dense => format!("dense {} <- {}", shape.out_channels, shape.in_channels),
         };
-        println!(
+        writeln!(
+            text,
             "    {:<6} {:<28} in {}x{}x{} (scale {:.6e}, zp {:>4}) -> out {}x{}x{}{}",
             shape.name,
             kind,
@@ -116,9 +129,21 @@ fn inspect(path: &PathBuf) -> anyhow::Result<ExitCode> {
             } else {
                 ", int32 accumulators"
             },
-        );
+        )?;
     }
+    print_out(&text)?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// Writes `text` to standard output; a closed pipe (`civs-model inspect … | head -1`) ends the
+/// output quietly instead of failing.
+fn print_out(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        written => written.context("cannot write to standard output"),
+    }
 }
 
 fn main() -> anyhow::Result<ExitCode> {

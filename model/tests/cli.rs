@@ -96,3 +96,28 @@ fn help_says_random_blobs_are_not_for_results() {
         text(&out.stdout)
     );
 }
+
+#[test]
+fn inspect_into_a_closed_pipe_ends_without_a_panic() {
+    let path = scratch("piped.bin");
+    let p = path.to_str().unwrap();
+    assert!(
+        civs_model(&["random-blob", "--seed", "3", "--out", p, "--no-float"])
+            .status
+            .success()
+    );
+    // `civs-model inspect FILE | head -0`: every write fails with a broken pipe.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_civs-model"))
+        .args(["inspect", p])
+        .stdout(writer)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(
+        !text(&out.stderr).contains("panicked"),
+        "{}",
+        text(&out.stderr)
+    );
+}
