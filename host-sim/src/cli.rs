@@ -42,8 +42,8 @@ pub enum Command {
 #[derive(Debug, Clone, Default, Args)]
 pub struct RunArgs {
     /// TOML file with any of the keys below and the sections traffic_model, sensors, channel,
-    /// etsi and metrics (a run's DIR/config.toml is one, with every key; `civs defaults` prints
-    /// them all with their defaults). Flags override it.
+    /// etsi, metrics and obu (a run's DIR/config.toml is one, with every key; `civs defaults`
+    /// prints them all with their defaults). Flags override it.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Built-in map: town01 (≈394 m × 329 m, 20 junctions) or town02 (≈202 m × 202 m, 16
@@ -190,9 +190,10 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
 const DEFAULTS_HEADER: &str = "\
 # civs run configuration: every key with its default (`civs defaults`). Pass an edited copy with
 # `civs simulate --config FILE`; flags given on the command line override it. Units: metres,
-# seconds, m/s, degrees for camera angles, bits per second for channel.gamma_bps. The meaning,
-# unit and allowed values of each key are in `cargo doc -p civs-sim` (modules config, traffic,
-# sensors, channel, protocols, metrics); a bad value is refused with its key and allowed values.
+# seconds, m/s, degrees for camera angles, bits per second for channel.gamma_bps, bytes for the
+# [obu] message sizes. The meaning, unit and allowed values of each key are in `cargo doc -p
+# civs-sim` (modules config, traffic, sensors, channel, protocols, metrics); a bad value is
+# refused with its key and allowed values.
 
 ";
 

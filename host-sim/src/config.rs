@@ -83,6 +83,70 @@ pub struct RunConfig {
     pub etsi: EtsiConfig,
     /// The metric definitions' parameters.
     pub metrics: MetricsConfig,
+    /// The OBU's message sizes and network-load thresholds (`[obu]`).
+    pub obu: ObuSettings,
+}
+
+/// The OBU parameters a run may change (`[obu]`): message sizes on air and the ψ thresholds,
+/// as `DESIGN.md` reads them by default. The rest of the firmware's `ObuConfig` (the projection's
+/// geometry, γ and τ from `[channel]`, one sensor description per camera) is not a key here: the
+/// projection is what a trained model was trained on.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObuSettings {
+    /// BSM size on air, bytes (300: SAE J2735 with security overhead).
+    pub bsm_bytes: u32,
+    /// CPM header and station data, bytes (121).
+    pub cpm_header_bytes: u32,
+    /// Bytes per perceived object in a CPM (35).
+    pub cpm_object_bytes: u32,
+    /// Bytes per sensor description (one per camera) in the sensor-information container, sent
+    /// once a second (35).
+    pub cpm_sensor_info_bytes: u32,
+    /// Channel-busy shares between ψ levels 1|2, 2|3, 3|4, 4|5 (0.30, 0.40, 0.50, 0.65: the
+    /// ETSI TS 102 687 DCC reactive thresholds).
+    pub psi_thresholds: [f32; 4],
+}
+
+impl Default for ObuSettings {
+    fn default() -> Self {
+        let paper = civs_firmware::config::ObuConfig::PAPER;
+        ObuSettings {
+            bsm_bytes: paper.bsm_bytes,
+            cpm_header_bytes: paper.cpm_header_bytes,
+            cpm_object_bytes: paper.cpm_object_bytes,
+            cpm_sensor_info_bytes: paper.cpm_sensor_info_bytes,
+            psi_thresholds: paper.psi_thresholds,
+        }
+    }
+}
+
+impl ObuSettings {
+    /// Sizes within 1..=65535 bytes (the sensor container may be 0), thresholds rising strictly
+    /// within (0, 1).
+    fn validate(&self) -> Result<(), ConfigError> {
+        let sizes = [
+            ("obu.bsm_bytes", self.bsm_bytes, 1),
+            ("obu.cpm_header_bytes", self.cpm_header_bytes, 1),
+            ("obu.cpm_object_bytes", self.cpm_object_bytes, 1),
+            ("obu.cpm_sensor_info_bytes", self.cpm_sensor_info_bytes, 0),
+        ];
+        for (key, value, least) in sizes {
+            if !(least..=65_535).contains(&value) {
+                return Err(invalid(key, value, format!("{least}..=65535 bytes")));
+            }
+        }
+        let t = self.psi_thresholds;
+        let rising = t.windows(2).all(|w| w[0] < w[1]);
+        if !(rising && t[0] > 0.0 && t[3] < 1.0) {
+            return Err(invalid(
+                "obu.psi_thresholds",
+                format!("{t:?}"),
+                "four shares rising strictly within (0, 1), e.g. [0.30, 0.40, 0.50, 0.65]",
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for RunConfig {
@@ -108,6 +172,7 @@ impl Default for RunConfig {
             channel: ChannelConfig::default(),
             etsi: EtsiConfig::default(),
             metrics: MetricsConfig::default(),
+            obu: ObuSettings::default(),
         }
     }
 }
@@ -230,6 +295,7 @@ impl RunConfig {
             } => invalid(&format!("etsi.{key}"), value, allowed),
             other => ConfigError::Section(other.to_string()),
         })?;
+        self.obu.validate()?;
         // Their messages name the key (`sensors.…`, `channel.…`) and the allowed values.
         self.sensors
             .validate()

@@ -57,6 +57,20 @@ fn an_unknown_key_in_a_section_is_named() {
 }
 
 #[test]
+fn obu_sizes_and_thresholds_out_of_range_name_their_key() {
+    let stderr = simulate_with_config("[obu]\npsi_thresholds = [0.5, 0.4, 0.6, 0.7]\n");
+    assert!(stderr.contains("obu.psi_thresholds"), "{stderr}");
+    assert!(stderr.contains("rising strictly within (0, 1)"), "{stderr}");
+    let stderr = simulate_with_config("[obu]\nbsm_bytes = 0\n");
+    assert!(
+        stderr.contains("obu.bsm_bytes = 0: allowed 1..=65535 bytes"),
+        "{stderr}"
+    );
+    let stderr = simulate_with_config("[obu]\nbsm_byte = 300\n");
+    assert!(stderr.contains("unknown field `bsm_byte`"), "{stderr}");
+}
+
+#[test]
 fn a_bad_protocol_lists_the_protocols() {
     let stderr = simulate_with_config("protocol = \"fast\"\n");
     assert!(stderr.contains("fast"), "{stderr}");

@@ -85,6 +85,38 @@ fn periodic_run_counts_add_up() {
 }
 
 #[test]
+fn obu_message_sizes_set_what_every_cpm_costs() {
+    let paper = run(&config(ProtocolKind::Periodic));
+    let mut c = config(ProtocolKind::Periodic);
+    c.obu.cpm_header_bytes = 221;
+    c.obu.cpm_object_bytes = 70;
+    c.obu.cpm_sensor_info_bytes = 0;
+    let resized = run(&c);
+    // The periodic baseline sends the same CPMs whatever their size costs on air; only the
+    // channel, and so what is delivered, differs.
+    let (a, b) = (&paper.report.metrics, &resized.report.metrics);
+    assert_eq!((a.cpms_sent, a.objects_sent), (b.cpms_sent, b.objects_sent));
+    for (p, r) in paper.rows.iter().zip(&resized.rows) {
+        // 221 B per CPM and 70 B per object, no sensor container.
+        assert_eq!(
+            r.cpm_bytes,
+            221 * p.cpms as u64 + 70 * p.objects,
+            "tick {}",
+            r.tick
+        );
+    }
+    assert!(b.channel_load.unwrap() > a.channel_load.unwrap());
+    // ψ thresholds cut at 1 % of γ·τ (750 B a tick): ten or eleven neighbours' BSMs (300 B
+    // each) put every vehicle at level 5 from tick 1 on; at tick 0 nothing was received yet, so
+    // its 12 vehicle-ticks of 570 are at level 1.
+    let mut low = config(ProtocolKind::Periodic);
+    low.obu.psi_thresholds = [0.001, 0.002, 0.005, 0.01];
+    let low = run(&low).report.metrics;
+    assert_eq!(low.psi_distribution, [0.021053, 0.0, 0.0, 0.0, 0.978947]);
+    assert_ne!(a.psi_distribution, low.psi_distribution);
+}
+
+#[test]
 fn etsi_shares_fewer_object_records_than_periodic() {
     let periodic = run(&config(ProtocolKind::Periodic)).report.metrics;
     let etsi = run(&config(ProtocolKind::Etsi)).report.metrics;

@@ -488,17 +488,23 @@ fn messages<'o>(outgoing: &Outgoing, outcome: &'o TickOutcome) -> Vec<MessageRec
         .collect()
 }
 
-/// The OBU parameters of a run: the paper's, with the channel's γ and τ and one sensor
-/// description per configured camera.
+/// The OBU parameters of a run: the paper's, with the channel's γ and τ, the message sizes and ψ
+/// thresholds of `[obu]`, and one sensor description per configured camera.
 pub fn obu_config(config: &RunConfig) -> ObuConfig {
     // `Into<f64>` then `as f32`: the channel keeps its parameters in f32 or f64.
     fn narrow(x: impl Into<f64>) -> f32 {
         x.into() as f32
     }
+    let obu = &config.obu;
     ObuConfig {
         gamma_bps: narrow(config.channel.gamma_bps),
         tau_s: narrow(config.channel.tau_s),
         cpm_sensor_descriptions: u32::try_from(config.sensors.cameras.len()).unwrap_or(u32::MAX),
+        bsm_bytes: obu.bsm_bytes,
+        cpm_header_bytes: obu.cpm_header_bytes,
+        cpm_object_bytes: obu.cpm_object_bytes,
+        cpm_sensor_info_bytes: obu.cpm_sensor_info_bytes,
+        psi_thresholds: obu.psi_thresholds,
         ..ObuConfig::PAPER
     }
 }
