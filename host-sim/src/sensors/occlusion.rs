@@ -304,14 +304,12 @@ impl AngularIndex {
         }
     }
 
-    /// Whether the segment from `sensor` to `corner` (at `angle`, `distance` from the sensor) meets
-    /// an occluder other than `target`; `outline(id)` gives an occluder's outline.
+    /// What cuts the segment from `sensor` to `corner` (at `angle`, `distance` from the sensor):
+    /// the building horizon, or an occluder other than `target` (`outline(id)` gives an
+    /// occluder's outline); `None` if nothing does.
     ///
-    /// `last_blocker` is the occluder that blocked the previous corner of the same target, if
-    /// any: it is tried first (the corners of a target are near each other, and one car often
-    /// hides all of them), and updated. It is an occluder other than the target, so its cutting
-    /// the segment is a line of sight blocked whatever the bins say; when it does not, the scan
-    /// of the bin decides as without it.
+    /// `skip` is an occluder the caller has already tested against this segment and found not
+    /// to cut it (the blocker of the target's previous corner): the scan passes it by.
     #[allow(clippy::too_many_arguments)]
     pub fn blocked<'a>(
         &self,
@@ -320,18 +318,12 @@ impl AngularIndex {
         angle: f32,
         distance: f32,
         target: ShapeId,
-        last_blocker: &mut Option<ShapeId>,
+        skip: Option<ShapeId>,
         outline: impl Fn(ShapeId) -> &'a [Point],
-    ) -> bool {
+    ) -> Option<Cut> {
         let b = bin_of(angle);
         if distance > self.horizon.distance_at(b) {
-            return true; // behind a building edge that covers the whole bin
-        }
-        let tried = *last_blocker;
-        if let Some(o) = tried {
-            if segment_hits_outline(sensor, corner, outline(o)) {
-                return true;
-            }
+            return Some(Cut::Horizon); // behind a building edge that covers the whole bin
         }
         let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);
         for &i in &self.entries[s..e] {
@@ -340,15 +332,23 @@ impl AngularIndex {
                 break; // nearest first: nothing farther can cut the segment
             }
             if occ.id != target
-                && Some(occ.id) != tried
+                && Some(occ.id) != skip
                 && segment_hits_outline(sensor, corner, outline(occ.id))
             {
-                *last_blocker = Some(occ.id);
-                return true;
+                return Some(Cut::By(occ.id));
             }
         }
-        false
+        None
     }
+}
+
+/// What cuts a line of sight (see [`AngularIndex::blocked`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Cut {
+    /// A building edge covering the whole bin, nearer than the corner.
+    Horizon,
+    /// This occluder's outline.
+    By(ShapeId),
 }
 
 #[cfg(test)]
@@ -405,39 +405,39 @@ mod tests {
         let mut index = AngularIndex::default();
         index.rebuild(&[(occ, bin_range(ext))]);
         let get = |id: ShapeId| outlines[id.0 as usize].as_slice();
-        let mut last = None;
-        assert!(index.blocked(
-            (0.0, 0.0),
-            (10.0, 0.0),
-            0.0,
-            10.0,
-            ShapeId(7),
-            &mut last,
-            get
-        ));
-        assert_eq!(last, Some(ShapeId(0)));
-        // Same ray, but the wall is the target itself.
-        let mut none = None;
-        assert!(!index.blocked(
-            (0.0, 0.0),
-            (10.0, 0.0),
-            0.0,
-            10.0,
-            ShapeId(0),
-            &mut none,
-            get
-        ));
-        // Stops short of the wall (the last blocker tried first does not change that).
-        assert!(!index.blocked((0.0, 0.0), (3.0, 0.0), 0.0, 3.0, ShapeId(7), &mut last, get));
+        let target = ShapeId(7);
+        assert_eq!(
+            index.blocked((0.0, 0.0), (10.0, 0.0), 0.0, 10.0, target, None, get),
+            Some(Cut::By(ShapeId(0)))
+        );
+        // Same ray, but the wall is the target itself, or already tested by the caller.
+        let wall_id = ShapeId(0);
+        assert_eq!(
+            index.blocked((0.0, 0.0), (10.0, 0.0), 0.0, 10.0, wall_id, None, get),
+            None
+        );
+        assert_eq!(
+            index.blocked(
+                (0.0, 0.0),
+                (10.0, 0.0),
+                0.0,
+                10.0,
+                target,
+                Some(wall_id),
+                get
+            ),
+            None
+        );
+        // Stops short of the wall.
+        assert_eq!(
+            index.blocked((0.0, 0.0), (3.0, 0.0), 0.0, 3.0, target, None, get),
+            None
+        );
         // Other direction.
-        assert!(!index.blocked(
-            (0.0, 0.0),
-            (0.0, 10.0),
-            PI / 2.0,
-            10.0,
-            ShapeId(7),
-            &mut last,
-            get
-        ));
+        let north = (0.0, 10.0);
+        assert_eq!(
+            index.blocked((0.0, 0.0), north, PI / 2.0, 10.0, target, None, get),
+            None
+        );
     }
 }

@@ -12,7 +12,7 @@ use core::f32::consts::{PI, TAU};
 
 use super::occlusion::{
     angular_extent_at, bin_range, circle_distance_at, circle_extent_at, is_large, min_distance_at,
-    AngularIndex, Occluder, Offset, ShapeId, OBSTACLE_BIT,
+    AngularIndex, Cut, Occluder, Offset, ShapeId, OBSTACLE_BIT,
 };
 use super::{Truth, Visibility, FURNITURE};
 use crate::world::{Agent, Map, Point};
@@ -373,17 +373,26 @@ impl SensingWorld {
 
     /// Counts the target's corners that are in view and not blocked by `blocked(corner, angle,
     /// distance)`, and returns its [`Visibility`] if any is.
+    ///
+    /// `hidden(corner)` is asked first and may answer true only for a corner whose line of sight
+    /// is certainly cut (by an outline other than the target's): such a corner is not visible
+    /// whatever its range and view, so it is counted out before any distance or angle is
+    /// computed. `|_| false` asks nothing.
     fn target_visibility(
         &self,
         view: &View,
         target: ShapeId,
         truth: Truth,
+        mut hidden: impl FnMut(Point) -> bool,
         mut blocked: impl FnMut(Point, f32, f32) -> bool,
     ) -> Option<Visibility> {
         let sensor = view.sensor;
         let shape = self.shape(target);
         let mut visible = 0u32;
         for &corner in shape.outline {
+            if hidden(corner) {
+                continue;
+            }
             let (dx, dy) = (corner.0 - sensor.0, corner.1 - sensor.1);
             let distance = (dx * dx + dy * dy).sqrt();
             if distance > view.max_range {
@@ -570,20 +579,29 @@ impl SensingWorld {
         s.targets.sort_unstable();
         for &id in &s.targets {
             let truth = self.truth_of(id);
-            let mut last_blocker = None;
+            // The occluder that blocked the target's previous corner: tried first on the next
+            // (the corners of a target are near each other, and one car often hides all of
+            // them), before the corner's distance and angle are computed. It is an outline
+            // other than the target, so its cutting the segment is a line of sight cut.
+            let last_blocker = core::cell::Cell::new(None);
+            let hidden = |corner: Point| {
+                last_blocker
+                    .get()
+                    .is_some_and(|o| segment_hits_outline(sensor, corner, self.outline(o)))
+            };
             let blocked = |corner: Point, angle: f32, distance: f32| {
                 let outline = |o| self.outline(o);
-                index.blocked(
-                    sensor,
-                    corner,
-                    angle,
-                    distance,
-                    id,
-                    &mut last_blocker,
-                    outline,
-                )
+                let skip = last_blocker.get();
+                match index.blocked(sensor, corner, angle, distance, id, skip, outline) {
+                    Some(Cut::By(o)) => {
+                        last_blocker.set(Some(o));
+                        true
+                    }
+                    Some(Cut::Horizon) => true,
+                    None => false,
+                }
             };
-            if let Some(v) = self.target_visibility(&view, id, truth, blocked) {
+            if let Some(v) = self.target_visibility(&view, id, truth, hidden, blocked) {
                 out.push(v);
                 s.visible_ids.push(id);
             }
@@ -623,13 +641,25 @@ impl SensingWorld {
         for (i, a) in self.agents.iter().enumerate() {
             if Some(i) != ego_index {
                 let id = ShapeId(i as u32);
-                out.extend(self.target_visibility(&view, id, Truth::Agent(a.id), blocked(id)));
+                out.extend(self.target_visibility(
+                    &view,
+                    id,
+                    Truth::Agent(a.id),
+                    |_| false,
+                    blocked(id),
+                ));
             }
         }
         for (i, st) in self.statics.iter().enumerate() {
             if st.detectable {
                 let id = ShapeId(i as u32 | OBSTACLE_BIT);
-                out.extend(self.target_visibility(&view, id, Truth::Obstacle(i), blocked(id)));
+                out.extend(self.target_visibility(
+                    &view,
+                    id,
+                    Truth::Obstacle(i),
+                    |_| false,
+                    blocked(id),
+                ));
             }
         }
         out
