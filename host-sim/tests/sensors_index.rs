@@ -163,3 +163,58 @@ fn indexed_visibility_equals_all_pairs_with_a_road_user_far_astray() {
     }
     assert!(compared > 100, "only {compared} visible objects compared");
 }
+
+#[test]
+fn a_standing_observer_reuses_its_static_view_and_still_equals_all_pairs() {
+    // Observers at rest (speed 0) in scenes where every other road user moves 1 m each tick:
+    // from the second tick on, their building horizon and static occluders come from the
+    // store, and what they see must still be what the all-pairs test sees.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (mut compared, mut observers, mut reuses) = (0, 0u64, 0);
+    for scene in 0..40 {
+        let (map, mut agents) = random_scene(&mut rng);
+        let standing: Vec<u32> = agents
+            .iter()
+            .filter(|a| a.kind == AgentKind::ConnectedCar)
+            .take(4)
+            .map(|a| a.id)
+            .collect();
+        for a in agents.iter_mut().filter(|a| standing.contains(&a.id)) {
+            a.speed = 0.0;
+        }
+        let mut world = SensingWorld::new(&map);
+        let cfg = CameraConfig::default();
+        for tick in 0..4 {
+            world.update(&agents);
+            for ego in agents.iter().filter(|a| standing.contains(&a.id)) {
+                let fast = world.visibility(ego, &cfg);
+                assert_eq!(
+                    fast,
+                    world.visibility_brute_force(ego, &cfg),
+                    "scene {scene}, tick {tick}, ego {}",
+                    ego.id
+                );
+                compared += fast.len();
+                observers += 1;
+            }
+            for a in agents.iter_mut().filter(|a| !standing.contains(&a.id)) {
+                let (s, c) = a.pose.heading.sin_cos();
+                a.pose.x += c;
+                a.pose.y += s;
+            }
+        }
+        // Another rig at the same pose is not the stored view: computed afresh, and right.
+        let before = world.reused_static_views();
+        let mut narrow = cfg.clone();
+        narrow.cameras.truncate(1);
+        for ego in agents.iter().filter(|a| standing.contains(&a.id)) {
+            let fast = world.visibility(ego, &narrow);
+            assert_eq!(fast, world.visibility_brute_force(ego, &narrow));
+        }
+        assert_eq!(world.reused_static_views(), before, "scene {scene}");
+        reuses += before;
+    }
+    // Every view after an observer's first was a reuse (4 ticks: 1 computed, 3 reused).
+    assert_eq!(reuses, observers * 3 / 4);
+    assert!(compared > 500, "only {compared} visible objects compared");
+}

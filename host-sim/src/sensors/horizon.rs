@@ -46,6 +46,7 @@ fn boundary_directions() -> &'static [Point; HORIZON_BINS + 1] {
 }
 
 /// Per-bin horizon distances of one sensor position, and how far the cameras reach per bin.
+#[derive(Clone)]
 pub(super) struct Horizon {
     /// Metres; `f32::INFINITY` where no building edge covers the bin.
     pub distance: [f32; HORIZON_BINS],

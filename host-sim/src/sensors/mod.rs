@@ -17,6 +17,7 @@ mod geometry;
 pub mod grid;
 mod horizon;
 pub mod occlusion;
+mod standing;
 mod world_index;
 
 use std::cell::RefCell;

@@ -10,10 +10,12 @@ use super::geometry::{fast_atan2, segment_hits_outline, wrap_angle};
 use super::grid::UniformGrid;
 use core::f32::consts::{PI, TAU};
 
+use super::horizon::Horizon;
 use super::occlusion::{
     angular_extent_at, bin_range, circle_distance_at, circle_extent_at, is_large, min_distance_at,
     AngularIndex, Cut, Occluder, Offset, ShapeId, OBSTACLE_BIT,
 };
+use super::standing::StaticViews;
 use super::{Truth, Visibility, FURNITURE};
 use crate::world::{Agent, Map, Point};
 
@@ -171,6 +173,8 @@ pub struct SensingWorld {
     /// grid's `(ix + dx, iy + dy)`, so one test per cell serves both (see `visibility_indexed`).
     agent_cells_offset: Option<(i64, i64)>,
     max_agent_radius: f32,
+    /// The static halves of the views of standing observers.
+    static_views: StaticViews,
 }
 
 /// Reusable buffers of one thread's visibility queries.
@@ -178,6 +182,9 @@ pub struct SensingWorld {
 pub(super) struct Scratch {
     near_agents: Vec<u32>,
     near_statics: Vec<u32>,
+    /// A standing observer's stored static items and targets (see `standing.rs`).
+    static_items: Vec<(Occluder, Option<(i64, i64)>)>,
+    static_targets: Vec<ShapeId>,
     stamps: Stamps,
     items: Vec<(Occluder, Option<(i64, i64)>)>,
     targets: Vec<ShapeId>,
@@ -309,6 +316,7 @@ impl SensingWorld {
             agent_grid: UniformGrid::from_points(GRID_CELL_M, &[]),
             agent_cells_offset: None,
             max_agent_radius: 0.0,
+            static_views: StaticViews::default(),
         }
     }
 
@@ -419,29 +427,20 @@ impl SensingWorld {
         let sensor = view.sensor;
         let range = view.max_range;
         let ego_index = self.agent_by_id.get(&ego.id).copied();
-        // The building horizon first, then how far the cameras reach per bin.
+        // The building horizon first, then how far the cameras reach per bin (`horizon_of`).
         //
-        // Only buildings whose bounding circle comes within `range` (plus a metre against
-        // rounding) are added. That changes no answer: the horizon bound an edge gives a bin is
-        // the larger crossing distance of the bin's boundary rays with the edge itself (see
-        // `horizon.rs`), so a building wholly beyond `range` only gives bounds beyond `range`.
-        // A bound beyond `range` decides nothing: corners farther than `range` are never tested
-        // against the horizon, and a bin's reach is the lesser of the horizon and a camera range
-        // (at most `range`), so the reach is the same with or without it.
-        s.index.horizon.clear();
-        for &i in &self.buildings {
-            let st = &self.statics[i as usize];
-            let (dx, dy) = (st.shape.centre.0 - sensor.0, st.shape.centre.1 - sensor.1);
-            let near = range + st.shape.radius + 1.0;
-            if dx * dx + dy * dy <= near * near && view.may_see(st.shape.centre, st.shape.radius) {
-                let outline = &st.shape.outline;
-                s.index
-                    .horizon
-                    .add_outline(sensor, outline, st.counter_clockwise, range);
-            }
+        // A standing observer's static half (this horizon and reach, and the static items
+        // below) may be stored from an earlier tick: see `standing.rs`.
+        let reused = self.static_views.restore(
+            ego,
+            &cfg.cameras,
+            &mut s.index.horizon,
+            &mut s.static_items,
+            &mut s.static_targets,
+        );
+        if !reused {
+            self.horizon_of(&view, &mut s.index.horizon);
         }
-        let cameras = view.cameras.iter().map(|c| (c.centre, c.half, c.range));
-        s.index.horizon.set_reach(cameras);
 
         // Candidates, a grid cell at a time: a cell wholly beyond the reach of its bins (behind
         // buildings, out of view, out of range) holds nothing that can be seen or hide anything
@@ -469,7 +468,18 @@ impl SensingWorld {
         // and queried that much farther out.
         let agent_pad = self.max_agent_radius + 0.01;
         let query = range + self.max_agent_radius;
-        if let Some(offset) = self.agent_cells_offset {
+        if reused {
+            // The statics are stored: only the agents' cells.
+            let (qmin, qmax) = (
+                (sensor.0 - query, sensor.1 - query),
+                (sensor.0 + query, sensor.1 + query),
+            );
+            self.agent_grid.for_each_cell(qmin, qmax, |lo, hi, items| {
+                if cell_survives(lo, hi, agent_pad) {
+                    near_agents.extend(items.iter().filter(|&&i| Some(i as usize) != ego_index));
+                }
+            });
+        } else if let Some(offset) = self.agent_cells_offset {
             // Both grids on the same cells: one test per cell. A cell holding agents is tested
             // with the agents' (larger) pad, and its statics are taken if it survives that: a
             // static taken in excess is only a candidate that the item tests below drop, so the
@@ -518,17 +528,15 @@ impl SensingWorld {
         // farthest reach of any bin, which is beyond the reach of its own bins too (a maximum
         // over fewer bins is no larger; and no reach exceeds `range`, the farthest camera).
         let max_reach = s.index.horizon.max_reach;
-        s.items.clear();
-        s.targets.clear();
-        let ids = s
-            .near_agents
-            .iter()
-            .map(|&i| ShapeId(i))
-            .chain(s.near_statics.iter().map(|&i| ShapeId(i | OBSTACLE_BIT)));
-        for id in ids {
+        let horizon = &s.index.horizon;
+        let (items, targets) = (&mut s.items, &mut s.targets);
+        items.clear();
+        targets.clear();
+        type Items = Vec<(Occluder, Option<(i64, i64)>)>;
+        let consider = |id: ShapeId, items: &mut Items, targets: &mut Vec<ShapeId>| {
             let shape = self.shape(id);
             if !view.may_see(shape.centre, shape.radius) {
-                continue;
+                return;
             }
             let offset = Offset::new(sensor, shape.centre);
             if is_large(shape.radius) {
@@ -540,13 +548,13 @@ impl SensingWorld {
                 // and their reach is no less: beyond the circle's reach, beyond the exact one.
                 let near = circle_distance_at(offset, shape.radius);
                 let circle_bins = bin_range(circle_extent_at(offset, shape.radius));
-                if near > max_reach || near > s.index.horizon.reach_over(circle_bins) {
-                    continue;
+                if near > max_reach || near > horizon.reach_over(circle_bins) {
+                    return;
                 }
             }
             let dmin = min_distance_at(sensor, offset, shape.radius, shape.outline);
             if dmin > max_reach {
-                continue;
+                return;
             }
             let bins = bin_range(angular_extent_at(
                 sensor,
@@ -554,10 +562,10 @@ impl SensingWorld {
                 shape.radius,
                 shape.outline,
             ));
-            if dmin > s.index.horizon.reach_over(bins) {
-                continue; // every ray to or through it is already cut by a building
+            if dmin > horizon.reach_over(bins) {
+                return; // every ray to or through it is already cut by a building
             }
-            s.items.push((
+            items.push((
                 Occluder {
                     id,
                     min_distance: dmin,
@@ -567,7 +575,31 @@ impl SensingWorld {
             let is_target = id.0 & OBSTACLE_BIT == 0
                 || self.statics[(id.0 & !OBSTACLE_BIT) as usize].detectable;
             if is_target {
-                s.targets.push(id);
+                targets.push(id);
+            }
+        };
+        // Agents, then statics (their order changes no answer: whether a line of sight is cut
+        // does not depend on which occluder is tried first, and the targets are sorted below).
+        for &i in &s.near_agents {
+            consider(ShapeId(i), items, targets);
+        }
+        if reused {
+            items.extend_from_slice(&s.static_items);
+            targets.extend_from_slice(&s.static_targets);
+        } else {
+            let (agent_items, agent_targets) = (items.len(), targets.len());
+            for &i in &s.near_statics {
+                consider(ShapeId(i | OBSTACLE_BIT), items, targets);
+            }
+            // Stored for a vehicle at rest, which is likely to have the same pose next tick.
+            if ego.speed == 0.0 {
+                self.static_views.store(
+                    ego,
+                    &cfg.cameras,
+                    horizon,
+                    &items[agent_items..],
+                    &targets[agent_targets..],
+                );
             }
         }
         s.index.rebuild(&s.items);
@@ -606,6 +638,34 @@ impl SensingWorld {
                 s.visible_ids.push(id);
             }
         }
+    }
+
+    /// The building horizon of `view` and how far its cameras reach per bin.
+    ///
+    /// Only buildings whose bounding circle comes within the farthest camera range (plus a metre
+    /// against rounding) are added. That changes no answer: the horizon bound an edge gives a bin
+    /// is the larger crossing distance of the bin's boundary rays with the edge itself (see
+    /// `horizon.rs`), so a building wholly beyond the range only gives bounds beyond it. A bound
+    /// beyond the range decides nothing: corners farther are never tested against the horizon,
+    /// and a bin's reach is the lesser of the horizon and a camera range (at most the farthest),
+    /// so the reach is the same with or without it.
+    fn horizon_of(&self, view: &View, horizon: &mut Horizon) {
+        let (sensor, range) = (view.sensor, view.max_range);
+        horizon.clear();
+        for &i in &self.buildings {
+            let st = &self.statics[i as usize];
+            let (dx, dy) = (st.shape.centre.0 - sensor.0, st.shape.centre.1 - sensor.1);
+            let near = range + st.shape.radius + 1.0;
+            if dx * dx + dy * dy <= near * near && view.may_see(st.shape.centre, st.shape.radius) {
+                horizon.add_outline(sensor, &st.shape.outline, st.counter_clockwise, range);
+            }
+        }
+        horizon.set_reach(view.cameras.iter().map(|c| (c.centre, c.half, c.range)));
+    }
+
+    /// How many observer views so far reused the static half stored for a standing observer.
+    pub fn reused_static_views(&self) -> u64 {
+        self.static_views.reused()
     }
 
     fn truth_of(&self, id: ShapeId) -> Truth {
