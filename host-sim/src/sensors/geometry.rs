@@ -112,15 +112,11 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     select_unpredictable(y < 0.0, -a, a)
 }
 
-/// `⌊x⌋` as an integer, inline (the library `floorf` is an out-of-line call here); for |x| < 2⁶³.
+/// `⌊x⌋` as an integer (saturating; 0 for NaN). With SSE4.1 (x86-64-v3, the workspace's host
+/// target) `floor` is one `roundss` instruction; without it, a library call.
 #[inline]
 pub fn floor_i64(x: f32) -> i64 {
-    let i = x as i64;
-    if (i as f32) > x {
-        i - 1
-    } else {
-        i
-    }
+    x.floor() as i64
 }
 
 /// `⌈x⌉` as an integer, inline.
