@@ -42,9 +42,13 @@ fn empirical_reception_matches_p_within_binomial_tolerance() {
             (at_receiver.reception_probability - 0.500_007).abs() < 1e-6,
             "{at_receiver:?}"
         );
-        for d in out.deliveries.iter().filter(|d| d.receiver == 0) {
+        for d in out
+            .deliveries
+            .iter()
+            .filter(|d| stations[d.station() as usize].id == 0)
+        {
             trials += 1;
-            received += d.delivered as u32;
+            received += d.delivered() as u32;
         }
     }
     // 20 000 Bernoulli(0.5): mean 10 000, σ = 70.7; 5 σ = 354.
@@ -77,7 +81,7 @@ fn light_load_delivers_almost_everything_heavy_load_almost_nothing() {
     }];
     // p = exp(−2400/600000) = 0.996: over 1000 ticks expect 996 ± 2 (σ); allow 5 σ = 10.
     let got: u32 = (0..1000)
-        .map(|t| channel.tick(t, &light, &stations).deliveries[0].delivered as u32)
+        .map(|t| channel.tick(t, &light, &stations).deliveries[0].delivered() as u32)
         .sum();
     assert!((986..=1000).contains(&got), "{got}");
     // One sender of 6 Mbit in one tick: p = exp(−10) = 4.5e-5: expect 0 in 1000 (P(any) = 4.4 %).
@@ -86,7 +90,7 @@ fn light_load_delivers_almost_everything_heavy_load_almost_nothing() {
         ..light[0]
     }];
     let got: u32 = (0..1000)
-        .map(|t| channel.tick(t, &heavy, &stations).deliveries[0].delivered as u32)
+        .map(|t| channel.tick(t, &heavy, &stations).deliveries[0].delivered() as u32)
         .sum();
     assert!(got <= 2, "{got}");
 }
@@ -96,15 +100,14 @@ type Outcome = Vec<(u32, u32, MessageKind, bool, u32)>;
 fn outcomes(channel: &Channel, tick: u32, txs: &[Transmission], stations: &[Station]) -> Outcome {
     let out = channel.tick(tick, txs, stations);
     let mut v: Outcome = out
-        .deliveries
-        .iter()
-        .map(|d| {
-            let t = txs[d.tx_index as usize];
+        .with_tx_index()
+        .map(|(tx_index, d)| {
+            let t = txs[tx_index];
             (
                 t.sender,
-                d.receiver,
+                stations[d.station() as usize].id,
                 t.kind,
-                d.delivered,
+                d.delivered(),
                 d.distance_m.to_bits(),
             )
         })

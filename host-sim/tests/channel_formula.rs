@@ -89,20 +89,22 @@ fn a_sender_with_a_bsm_and_a_cpm_counts_once_in_lambda() {
     assert_eq!(out.loads[0].transmitters, 1);
     assert!((out.loads[0].load - 1200.0 / 600_000.0).abs() < 1e-12);
     // Both messages reach station 0, never the sender itself.
-    let receivers: Vec<(u32, u32)> = out
-        .deliveries
-        .iter()
-        .map(|d| (d.tx_index, d.receiver))
+    let receivers: Vec<(usize, u32)> = out
+        .with_tx_index()
+        .map(|(tx_index, d)| (tx_index, stations[d.station() as usize].id))
         .collect();
     assert_eq!(receivers, vec![(0, 0), (1, 0)]);
+    assert_eq!(
+        (out.of(0).len(), out.of(1).len(), out.of(2).len()),
+        (1, 1, 0)
+    );
     assert_eq!(out.loads[1].transmitters, 0);
     // Station 0 received the bits of what was delivered to it (p = exp(-0.002) ≈ 0.998 each), the
     // sender nothing.
     let delivered: u64 = out
-        .deliveries
-        .iter()
-        .filter(|d| d.delivered)
-        .map(|d| u64::from(txs[d.tx_index as usize].bits))
+        .with_tx_index()
+        .filter(|(_, d)| d.delivered())
+        .map(|(tx_index, _)| u64::from(txs[tx_index].bits))
         .sum();
     assert_eq!(out.received_bits, vec![delivered, 0]);
     assert!([0, 1200, 2400, 3600].contains(&delivered));
@@ -121,7 +123,7 @@ fn range_is_cut_at_300_m_inclusive() {
     let got: Vec<(u32, f32)> = out
         .deliveries
         .iter()
-        .map(|d: &Delivery| (d.receiver, d.distance_m))
+        .map(|d: &Delivery| (stations[d.station() as usize].id, d.distance_m))
         .collect();
     // (212.2, 212.2) is 300.096 m away: out.
     assert_eq!(got.len(), 2, "{got:?}");
@@ -150,7 +152,10 @@ fn interference_is_counted_out_to_500_m_inclusive() {
     // 1 at 500 m and 3 at sqrt(300² + 400²) = 500 m count, 2 at 500.01 m does not: λ = 2.
     assert_eq!(out.loads[0].transmitters, 2);
     // But none of them is within 300 m of the receiver: no delivery to it at all.
-    assert!(out.deliveries.iter().all(|d| d.receiver != 0));
+    assert!(out
+        .deliveries
+        .iter()
+        .all(|d| stations[d.station() as usize].id != 0));
 }
 
 #[test]

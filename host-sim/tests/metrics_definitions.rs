@@ -48,15 +48,15 @@ fn vehicle(id: u32, detected: &[u32], psi: u8) -> VehicleTick {
     }
 }
 
-/// An attempt at `receiver`, `distance_m` from the sender (the metrics read nothing else).
+/// The stations the channel was given in the busy tick, by index: the three connected vehicles
+/// and a receiver 9 that is none of them.
+const STATIONS: [u32; 4] = [1, 2, 5, 9];
+
+/// An attempt at `receiver` (a station id of [`STATIONS`]), `distance_m` from the sender (the
+/// metrics read nothing else).
 fn rx(receiver: u32, distance_m: f32, delivered: bool) -> Delivery {
-    Delivery {
-        tx_index: 0,
-        receiver,
-        station: 0,
-        distance_m,
-        delivered,
-    }
+    let station = STATIONS.iter().position(|&id| id == receiver).unwrap();
+    Delivery::new(station as u32, distance_m, delivered)
 }
 
 /// Tick 0: A sees nothing, B sees D and C and sends a CPM with both (121 + 2 × 35 = 191 bytes),
@@ -99,6 +99,7 @@ fn busy_tick(metrics: &mut Metrics, agents: &[Agent]) -> civs_sim::metrics::Tick
         vehicles: &vehicles,
         cpms: &cpms,
         messages: &messages,
+        stations: &STATIONS,
         channel_load: 0.25,
     })
 }
@@ -111,6 +112,7 @@ fn quiet_tick(metrics: &mut Metrics, agents: &[Agent], tick: u32) -> civs_sim::m
         vehicles: &vehicles,
         cpms: &[],
         messages: &[],
+        stations: &[],
         channel_load: 0.0,
     })
 }
@@ -209,6 +211,7 @@ fn a_vehicle_that_leaves_takes_its_knowledge_and_counts_no_more() {
         vehicles: &vehicles,
         cpms: &[],
         messages: &[],
+        stations: &[],
         channel_load: 0.0,
     });
     // B's ground truth: C and D (A is gone) = 2, none known.
@@ -250,6 +253,7 @@ fn knowledge_of_a_road_user_that_left_passes_to_no_newcomer() {
             vehicles: &vehicles,
             cpms: &[],
             messages: &[],
+            stations: &[],
             channel_load: 0.0,
         });
         // A's CPM knowledge was of C only: nobody knows F or G, whatever A's memory holds.

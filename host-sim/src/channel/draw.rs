@@ -45,10 +45,24 @@ impl TickDraws {
     /// The uniform draw in `[0, 1)` of the reception from `sender` at `receiver`.
     #[inline]
     pub fn uniform(self, sender: u32, receiver: u32) -> f64 {
-        let c = mix(self.0 ^ (((sender as u64) << 32) | receiver as u64));
-        // The top 53 bits as a double in [0, 1).
-        (c >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        // The top 53 bits as a double in [0, 1): exact.
+        self.bits(sender, receiver) as f64 * (1.0 / (1u64 << 53) as f64)
     }
+
+    /// The same draw as an integer below 2⁵³: [`uniform`](Self::uniform) is it times 2⁻⁵³.
+    #[inline]
+    pub fn bits(self, sender: u32, receiver: u32) -> u64 {
+        mix(self.0 ^ (((sender as u64) << 32) | receiver as u64)) >> 11
+    }
+}
+
+/// `⌈p · 2⁵³⌉` (saturating; 0 for NaN): a draw is below `p` exactly when its
+/// [`bits`](TickDraws::bits) are below this, `uniform(..) < p ⇔ bits(..) < threshold(p)`.
+/// (The scaling by 2⁵³ is exact, and an integer is below a real number exactly when it is below
+/// its ceiling.)
+#[inline]
+pub fn threshold(p: f64) -> u64 {
+    (p * (1u64 << 53) as f64).ceil() as u64
 }
 
 #[cfg(test)]
@@ -75,5 +89,39 @@ mod tests {
         assert_eq!(base, reception_uniform(1, 7, 3, 4, MessageKind::Cpm));
         let stream = TickDraws::new(1, 7, MessageKind::Cpm);
         assert_eq!(base.to_bits(), stream.uniform(3, 4).to_bits());
+    }
+
+    #[test]
+    fn the_threshold_decides_as_the_uniform_does() {
+        let stream = TickDraws::new(9, 3, MessageKind::Bsm);
+        let draws: Vec<u64> = (0..500).map(|r| stream.bits(5, r)).collect();
+        let scale = 1.0 / (1u64 << 53) as f64;
+        // Probabilities at, just beside and between the draws themselves, and the extremes.
+        let mut ps = vec![
+            0.0,
+            -0.0,
+            -1.0,
+            1.0,
+            1.5,
+            f64::INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+            5e-324,
+            scale,
+        ];
+        for (r, &b) in draws.iter().enumerate() {
+            let u = b as f64 * scale;
+            assert_eq!(u.to_bits(), stream.uniform(5, r as u32).to_bits());
+            ps.extend([u, u.next_up(), u.next_down(), (u + 0.5) % 1.0]);
+        }
+        for &p in &ps {
+            for (r, &b) in draws.iter().enumerate() {
+                assert_eq!(
+                    stream.uniform(5, r as u32) < p,
+                    b < threshold(p),
+                    "p = {p:e}, draw {b}"
+                );
+            }
+        }
     }
 }

@@ -145,19 +145,55 @@ pub struct Station {
     pub position: Point,
 }
 
-/// One (transmission, receiver in range) pair and its outcome.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// One (transmission, receiver in range) pair and its outcome, in 8 bytes: the transmission is
+/// the group the record sits in ([`TickOutcome::starts`]), the receiver its index in the stations
+/// slice given to [`Channel::tick`] (its id is that station's [`Station::id`]).
+#[derive(Clone, Copy, PartialEq)]
 pub struct Delivery {
-    /// Index of the transmission in the slice given to [`Channel::tick`].
-    pub tx_index: u32,
-    /// Receiver's station id.
-    pub receiver: u32,
-    /// Receiver's index in the stations slice given to [`Channel::tick`].
-    pub station: u32,
+    /// The receiver's index in the stations slice, times 2, plus 1 if received.
+    packed: u32,
     /// Sender–receiver distance, metres.
     pub distance_m: f32,
+}
+
+const _: () = assert!(std::mem::size_of::<Delivery>() == 8);
+
+impl Delivery {
+    /// An attempt at the station of index `station` (below 2³¹), `distance_m` from the sender.
+    ///
+    /// # Panics
+    ///
+    /// If `station` is 2³¹ or more.
+    #[inline]
+    pub fn new(station: u32, distance_m: f32, delivered: bool) -> Self {
+        assert!(station < 1 << 31, "station index {station} out of range");
+        Delivery {
+            packed: (station << 1) | u32::from(delivered),
+            distance_m,
+        }
+    }
+
+    /// Receiver's index in the stations slice given to [`Channel::tick`].
+    #[inline]
+    pub fn station(self) -> u32 {
+        self.packed >> 1
+    }
+
     /// Whether it was received.
-    pub delivered: bool,
+    #[inline]
+    pub fn delivered(self) -> bool {
+        self.packed & 1 != 0
+    }
+}
+
+impl std::fmt::Debug for Delivery {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Delivery")
+            .field("station", &self.station())
+            .field("distance_m", &self.distance_m)
+            .field("delivered", &self.delivered())
+            .finish()
+    }
 }
 
 /// The channel as one receiver sees it in this tick.
@@ -177,7 +213,7 @@ pub struct ReceiverLoad {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TickOutcome {
     /// Every (transmission, receiver within range) pair, ordered by transmission index, then by
-    /// the receiver's position in the stations slice.
+    /// the receiver's position in the stations slice; grouped by transmission (`starts`).
     pub deliveries: Vec<Delivery>,
     /// Per transmission, where its deliveries start in `deliveries`, and finally their total:
     /// transmission `k`'s are `deliveries[starts[k]..starts[k + 1]]`.
@@ -191,6 +227,23 @@ pub struct TickOutcome {
     pub mean_message_bits: f64,
     /// Mean of [`ReceiverLoad::load`] over the stations (0 without stations).
     pub mean_load: f64,
+}
+
+impl TickOutcome {
+    /// Transmission `k`'s deliveries, `deliveries[starts[k]..starts[k + 1]]` (empty for a `k`
+    /// beyond the transmissions).
+    pub fn of(&self, k: usize) -> &[Delivery] {
+        match (self.starts.get(k), self.starts.get(k + 1)) {
+            (Some(&start), Some(&end)) => self.deliveries.get(start..end).unwrap_or(&[]),
+            _ => &[],
+        }
+    }
+
+    /// Every delivery with the index of its transmission, in the order of `deliveries`.
+    pub fn with_tx_index(&self) -> impl Iterator<Item = (usize, Delivery)> + '_ {
+        (0..self.starts.len().saturating_sub(1))
+            .flat_map(move |k| self.of(k).iter().map(move |&d| (k, d)))
+    }
 }
 
 /// Eq. 1: the reception probability with `transmitters` (λ) within the interference distance and a
@@ -320,17 +373,21 @@ impl Channel {
             }));
 
         // Receivers per sender (shared by its BSM and CPM), in stations-slice order, the sender
-        // itself left out.
+        // itself left out: each an undrawn record (its station index and distance).
+        assert!(stations.len() <= 1 << 31, "too many stations");
         let station_points: Vec<Point> = stations.iter().map(|s| s.position).collect();
         let receivers = Neighbourhood::new(&station_points);
-        let in_range: Vec<Vec<(u32, f32)>> = sender_points
+        let in_range: Vec<Vec<Delivery>> = sender_points
             .par_iter()
             .zip(sender_ids.par_iter())
             .map_init(Vec::new, |scratch, (&p, &id)| {
                 let mut near = Vec::with_capacity(stations.len());
                 receivers.for_each_within(p, cfg.range_m, scratch, |i, d2| {
                     if stations[i as usize].id != id {
-                        near.push((i, d2.sqrt() as f32));
+                        near.push(Delivery {
+                            packed: i << 1,
+                            distance_m: d2.sqrt() as f32,
+                        });
                     }
                 });
                 near
@@ -339,13 +396,6 @@ impl Channel {
 
         // One Bernoulli draw per (transmission, receiver in range), counter-based; each
         // transmission fills its own slice of the output, in parallel.
-        let blank = Delivery {
-            tx_index: 0,
-            receiver: 0,
-            station: 0,
-            distance_m: 0.0,
-            delivered: false,
-        };
         out.starts.clear();
         out.starts.reserve(transmissions.len() + 1);
         let mut total = 0;
@@ -355,6 +405,10 @@ impl Channel {
         }
         out.starts.push(total);
         // Every element is overwritten below: last tick's stay in place of a fresh fill.
+        let blank = Delivery {
+            packed: 0,
+            distance_m: 0.0,
+        };
         out.deliveries.truncate(total);
         out.deliveries.resize(total, blank);
         let mut slices: Vec<&mut [Delivery]> = Vec::with_capacity(transmissions.len());
@@ -364,7 +418,13 @@ impl Channel {
             slices.push(head);
             rest = tail;
         }
-        let loads = &out.loads;
+        // Per station: its id (for the draws) and its reception probability as a threshold on
+        // the draws' integers (the same outcomes as comparing the uniforms with it).
+        let receiving: Vec<(u32, u64)> = stations
+            .iter()
+            .zip(&out.loads)
+            .map(|(st, l)| (st.id, draw::threshold(l.reception_probability)))
+            .collect();
         let streams = [
             draw::TickDraws::new(self.seed, tick, MessageKind::Bsm),
             draw::TickDraws::new(self.seed, tick, MessageKind::Cpm),
@@ -383,20 +443,17 @@ impl Channel {
                     let stream = streams[usize::from(t.kind == MessageKind::Cpm)];
                     let near = &in_range[tx_slot[tx_index] as usize];
                     let size = u64::from(t.bits);
-                    for (d, &(i, distance_m)) in slice.iter_mut().zip(near) {
-                        let receiver = stations[i as usize].id;
-                        let u = stream.uniform(t.sender, receiver);
-                        let delivered = u < loads[i as usize].reception_probability;
+                    for (d, &undrawn) in slice.iter_mut().zip(near) {
+                        let i = undrawn.station() as usize;
+                        let (receiver, threshold) = receiving[i];
+                        let delivered = stream.bits(t.sender, receiver) < threshold;
                         *d = Delivery {
-                            tx_index: tx_index as u32,
-                            receiver,
-                            station: i,
-                            distance_m,
-                            delivered,
+                            packed: undrawn.packed | u32::from(delivered),
+                            distance_m: undrawn.distance_m,
                         };
                         // No branch on the (coin-flip) outcome: a mispredicted branch per
                         // delivery would cost more than the rest of the loop.
-                        bits[i as usize] += select_unpredictable(delivered, size, 0);
+                        bits[i] += select_unpredictable(delivered, size, 0);
                     }
                     bits
                 },
@@ -410,6 +467,7 @@ impl Channel {
                     a
                 },
             );
+        let loads = &out.loads;
         out.mean_message_bits = s;
         out.mean_load = if loads.is_empty() {
             0.0

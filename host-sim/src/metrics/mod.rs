@@ -110,8 +110,9 @@ pub struct MessageReceptions<'a> {
     pub sender: u32,
     /// `Some(i)`: the message is the CPM `cpms[i]` of the tick; `None`: a BSM.
     pub cpm: Option<usize>,
-    /// One attempt per receiver within range, as the channel made them: only `receiver`,
-    /// `distance_m` and `delivered` are read.
+    /// One attempt per receiver within range, as the channel made them: the receiver
+    /// ([`Delivery::station`], an index into [`TickInput::stations`]), `distance_m` and
+    /// whether it was delivered.
     pub receptions: &'a [Delivery],
 }
 
@@ -128,6 +129,10 @@ pub struct TickInput<'a> {
     pub cpms: &'a [SentCpm],
     /// Every message sent (BSMs and CPMs) with its attempted receptions.
     pub messages: &'a [MessageReceptions<'a>],
+    /// The station ids of the receivers, by the station index the receptions name
+    /// ([`Delivery::station`]): the stations the channel was given. A reception naming an index
+    /// beyond them counts for the PRR only, like one at a station that is no connected vehicle.
+    pub stations: &'a [u32],
     /// The channel load λ·s/(γ·τ) of this tick.
     pub channel_load: f64,
 }
@@ -320,13 +325,16 @@ impl Metrics {
         row
     }
 
-    /// The PRR bin of a distance, `None` beyond the PRR range.
-    fn bin(&self, distance_m: f32) -> Option<usize> {
+    /// The PRR bin of a distance, `None` beyond the PRR range; `last` is the last bin's index
+    /// (`bins_attempted.len() - 1`).
+    #[inline]
+    fn bin(&self, distance_m: f32, last: usize) -> Option<usize> {
         if !(0.0..=self.config.prr_range_m).contains(&distance_m) {
             return None;
         }
-        let last = self.bins_attempted.len() - 1;
-        Some(((distance_m / self.config.prr_bin_m) as usize).min(last))
+        // Through u32, whose saturating conversion is cheaper than usize's: the same bin (there
+        // are far fewer than 2³² bins).
+        Some(((distance_m / self.config.prr_bin_m) as u32 as usize).min(last))
     }
 
     /// This tick's deliveries: who learnt of what (the tick's [`TickHistory`]) and the PRR
@@ -343,8 +351,17 @@ impl Metrics {
                 .iter()
                 .filter_map(|v| slot_by_id.get(v.id).map(|s| (v.id, s as u32))),
         );
+        // The receivers' slots by station index (`NONE`, a slot past every row, for those whose
+        // knowledge is not kept): one id lookup per station, not per reception.
+        const NONE: u32 = u32::MAX;
+        let receiver_slot: Vec<u32> = input
+            .stations
+            .iter()
+            .map(|&id| station_slot.get(id).map_or(NONE, |s| s as u32))
+            .collect();
         // Per message, the receivers (as slots) it reached; in parallel over messages, each
-        // filling its own row, the tallies summed (integers: the split does not matter).
+        // filling its own row, the tallies summed (integers: the split does not matter). One
+        // pass over each message's receptions.
         let bins = self.bins_attempted.len();
         let mut reached = vec![0u64; input.messages.len() * words];
         let tally = reached
@@ -353,29 +370,32 @@ impl Metrics {
             .fold(
                 || Tally::new(bins),
                 |mut tally, (row, m)| {
-                    for d in m.receptions {
-                        if let Some(slot) = station_slot.get(d.receiver) {
-                            // No branch on the (coin-flip) outcome.
-                            if let Some(word) = row.get_mut(slot / 64) {
-                                *word |= u64::from(d.delivered) << (slot % 64);
-                            }
+                    // No branch on the (coin-flip) outcome.
+                    let mut reach = |d: &Delivery| {
+                        let slot = receiver_slot.get(d.station() as usize).copied();
+                        let slot = slot.unwrap_or(NONE) as usize;
+                        if let Some(word) = row.get_mut(slot / 64) {
+                            *word |= u64::from(d.delivered()) << (slot % 64);
                         }
-                    }
+                    };
                     if m.cpm.is_some() {
+                        let last = tally.bins.len().saturating_sub(1);
                         for d in m.receptions {
-                            if let Some(bin) = self.bin(d.distance_m) {
+                            reach(d);
+                            if let Some(bin) = self.bin(d.distance_m, last) {
                                 if let Some((attempted, delivered)) = tally.bins.get_mut(bin) {
                                     *attempted += 1;
-                                    *delivered += u64::from(d.delivered);
+                                    *delivered += u64::from(d.delivered());
                                 }
                             }
                         }
                     } else {
                         let range = self.config.prr_range_m;
                         for d in m.receptions {
+                            reach(d);
                             let within = d.distance_m <= range;
                             tally.bsm_attempted += u64::from(within);
-                            tally.bsm_delivered += u64::from(within & d.delivered);
+                            tally.bsm_delivered += u64::from(within & d.delivered());
                         }
                     }
                     tally

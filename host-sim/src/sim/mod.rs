@@ -292,12 +292,14 @@ impl<'a> Simulation<'a> {
                     &outcome.received_bits,
                 );
                 let vehicle_ticks = vehicle_ticks(&connected, &decided);
+                let station_ids: Vec<u32> = stations.iter().map(|s| s.id).collect();
                 row = Some(metrics.record_tick(&TickInput {
                     tick: t,
                     agents: &agents,
                     vehicles: &vehicle_ticks,
                     cpms: &outgoing.cpms,
                     messages: &messages,
+                    stations: &station_ids,
                     channel_load: outcome.mean_load,
                 }));
                 metrics_time = lap(&mut clock);
@@ -413,12 +415,14 @@ impl<'a> Simulation<'a> {
         for (tx_index, (message, group)) in outgoing.tx.iter().zip(messages).enumerate() {
             let from = outgoing.tx_from[tx_index];
             for delivery in group.receptions {
-                if !delivery.delivered || delivery.receiver == message.sender {
+                if !delivery.delivered() {
                     continue;
                 }
                 // The stations given to the channel are the connected vehicles, in order.
-                let rx = delivery.station as usize;
-                if !reads.get(rx).copied().unwrap_or(false) {
+                let rx = delivery.station() as usize;
+                if !reads.get(rx).copied().unwrap_or(false)
+                    || connected.get(rx).is_none_or(|a| a.id == message.sender)
+                {
                     continue;
                 }
                 let receiver = &mut vehicles[rx];
