@@ -275,8 +275,8 @@ fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
     print_out(&format!(
         "civs bench sim: {} {} vehicles, {}, {} s simulated in {:.3} s wall = {:.1}× real time\n\
          machine: {}; {build}; rayon threads: {}\n\
-         stages (wall s; a tick's channel and metrics run alongside the next tick's traffic and \
-         sensing, so they overlap): traffic {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}\n",
+         stages (wall s; a tick's protocols, channel and metrics run alongside the next tick's \
+         traffic and sensing, so they overlap): traffic {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}\n",
         r.map,
         r.vehicles,
         r.protocol,

@@ -82,22 +82,27 @@ struct Vehicle<'a> {
 
 /// A running simulation.
 ///
-/// A tick's channel, inbox deliveries and metrics run alongside the next tick's traffic and
-/// cameras (which depend on none of them), so the cores have work while either side is serial;
-/// the results are those of running them one after the other.
+/// A tick's protocols, channel, inbox deliveries and metrics run alongside the next tick's
+/// traffic and cameras (which depend on none of them), so the cores have work while either side
+/// is serial; the results are those of running them one after the other.
 pub struct Simulation<'a> {
     front: Front<'a>,
-    channel: Channel,
-    obu: ObuConfig,
-    factory: ProtocolFactory<'a>,
-    vehicles: Vec<Vehicle<'a>>,
-    metrics: Metrics,
+    back: Back<'a>,
     tick: u32,
     /// Ticks of the run: the tick after the last is not sensed ahead.
     ticks: u32,
     stages: StageTimes,
     /// The next tick's traffic and cameras, when already computed.
     ahead: Option<Result<Option<Sensed>, SimError>>,
+}
+
+/// The OBUs, the channel and the metrics: everything a tick does once its cameras have sensed.
+struct Back<'a> {
+    channel: Channel,
+    obu: ObuConfig,
+    factory: ProtocolFactory<'a>,
+    vehicles: Vec<Vehicle<'a>>,
+    metrics: Metrics,
     /// The channel's outcome of the tick, kept to reuse its allocations.
     channel_outcome: TickOutcome,
 }
@@ -147,8 +152,8 @@ impl Front<'_> {
 }
 
 /// Wall time spent in each stage of the loop (for `civs bench sim`; never in `metrics.json`).
-/// A tick's channel and metrics run alongside the next tick's traffic and sensing: their times
-/// overlap, and the stages add up to more than the run's wall time.
+/// A tick's protocols, channel and metrics run alongside the next tick's traffic and sensing:
+/// their times overlap, and the stages add up to more than the run's wall time.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimes {
     /// Traffic source steps.
@@ -206,16 +211,18 @@ impl<'a> Simulation<'a> {
                 cameras: config.sensors.clone(),
                 seed: config.seed,
             },
-            channel,
-            obu,
-            factory,
-            vehicles: Vec::new(),
-            metrics: Metrics::new(config.metrics),
+            back: Back {
+                channel,
+                obu,
+                factory,
+                vehicles: Vec::new(),
+                metrics: Metrics::new(config.metrics),
+                channel_outcome: TickOutcome::default(),
+            },
             tick: 0,
             ticks: config.ticks(),
             stages: StageTimes::default(),
             ahead: None,
-            channel_outcome: TickOutcome::default(),
         })
     }
 
@@ -226,7 +233,7 @@ impl<'a> Simulation<'a> {
 
     /// The metrics so far.
     pub fn metrics(&self) -> &Metrics {
-        &self.metrics
+        &self.back.metrics
     }
 
     /// Wall time per stage so far.
@@ -249,6 +256,38 @@ impl<'a> Simulation<'a> {
         let Some(Sensed { agents, detections }) = sensed else {
             return Ok(None);
         };
+        // This tick's protocols, channel and metrics, and meanwhile the next tick's traffic and
+        // cameras (which need none of them).
+        let (front, back, more) = (&mut self.front, &mut self.back, t + 1 < self.ticks);
+        let (mut row, mut back_stages) = (None, StageTimes::default());
+        let mut ahead_stages = StageTimes::default();
+        let ahead = rayon::in_place_scope(|scope| {
+            scope.spawn(|_| row = Some(back.tick(t, &agents, detections, &mut back_stages)));
+            more.then(|| front.sense(t + 1, &mut ahead_stages))
+        });
+        for stages in [back_stages, ahead_stages] {
+            self.stages.traffic += stages.traffic;
+            self.stages.sensing += stages.sensing;
+            self.stages.protocols += stages.protocols;
+            self.stages.channel += stages.channel;
+            self.stages.metrics += stages.metrics;
+        }
+        self.ahead = ahead;
+        self.tick += 1;
+        Ok(row)
+    }
+}
+
+impl<'a> Back<'a> {
+    /// Tick `t` once sensed: the protocols decide, the channel carries the messages, the inboxes
+    /// fill for the next tick, and the metrics account it.
+    fn tick(
+        &mut self,
+        t: u32,
+        agents: &[Agent],
+        detections: Vec<Vec<Detection>>,
+        stages: &mut StageTimes,
+    ) -> TickRow {
         let mut clock = Instant::now();
         let connected: Vec<&Agent> = agents
             .iter()
@@ -256,7 +295,7 @@ impl<'a> Simulation<'a> {
             .collect();
         self.align_vehicles(&connected);
         let decided = self.decide_all(t, &connected, detections);
-        self.stages.protocols += lap(&mut clock);
+        stages.protocols += lap(&mut clock);
 
         let outgoing = self.transmissions(&connected, &decided);
         let stations: Vec<Station> = connected
@@ -267,53 +306,33 @@ impl<'a> Simulation<'a> {
             })
             .collect();
         // Reused across ticks: the deliveries of a dense tick are megabytes.
-        let mut outcome = std::mem::take(&mut self.channel_outcome);
-        self.stages.channel += lap(&mut clock);
+        let outcome = &mut self.channel_outcome;
+        self.channel.tick_into(t, &outgoing.tx, &stations, outcome);
+        stages.channel += lap(&mut clock);
 
-        // The channel, the inboxes and the metrics of this tick, and meanwhile the next tick's
-        // traffic and cameras (which need none of them).
-        let (channel, vehicles, metrics) = (&self.channel, &mut self.vehicles, &mut self.metrics);
-        let (front, more) = (&mut self.front, t + 1 < self.ticks);
-        let (mut row, mut channel_time, mut metrics_time) = (None, Duration::ZERO, Duration::ZERO);
-        let mut ahead_stages = StageTimes::default();
-        let ahead = rayon::in_place_scope(|scope| {
-            scope.spawn(|_| {
-                let mut clock = Instant::now();
-                channel.tick_into(t, &outgoing.tx, &stations, &mut outcome);
-                channel_time = lap(&mut clock);
-                let messages = messages(&outgoing, &outcome);
-                Self::deliver(
-                    vehicles,
-                    t,
-                    &connected,
-                    &decided,
-                    &outgoing,
-                    &messages,
-                    &outcome.received_bits,
-                );
-                let vehicle_ticks = vehicle_ticks(&connected, &decided);
-                let station_ids: Vec<u32> = stations.iter().map(|s| s.id).collect();
-                row = Some(metrics.record_tick(&TickInput {
-                    tick: t,
-                    agents: &agents,
-                    vehicles: &vehicle_ticks,
-                    cpms: &outgoing.cpms,
-                    messages: &messages,
-                    stations: &station_ids,
-                    channel_load: outcome.mean_load,
-                }));
-                metrics_time = lap(&mut clock);
-            });
-            more.then(|| front.sense(t + 1, &mut ahead_stages))
+        let messages = messages(&outgoing, outcome);
+        Self::deliver(
+            &mut self.vehicles,
+            t,
+            &connected,
+            &decided,
+            &outgoing,
+            &messages,
+            &outcome.received_bits,
+        );
+        let vehicle_ticks = vehicle_ticks(&connected, &decided);
+        let station_ids: Vec<u32> = stations.iter().map(|s| s.id).collect();
+        let row = self.metrics.record_tick(&TickInput {
+            tick: t,
+            agents,
+            vehicles: &vehicle_ticks,
+            cpms: &outgoing.cpms,
+            messages: &messages,
+            stations: &station_ids,
+            channel_load: outcome.mean_load,
         });
-        self.stages.channel += channel_time;
-        self.stages.metrics += metrics_time;
-        self.stages.traffic += ahead_stages.traffic;
-        self.stages.sensing += ahead_stages.sensing;
-        self.ahead = ahead;
-        self.channel_outcome = outcome;
-        self.tick += 1;
-        Ok(row)
+        stages.metrics += lap(&mut clock);
+        row
     }
 
     /// Every connected vehicle's protocol decision on what its OBU knows, in parallel.
