@@ -182,3 +182,39 @@ fn bad_parameters_are_refused_with_their_key() {
         }
     );
 }
+
+#[test]
+fn receivers_and_distances_are_the_same_when_every_station_is_in_range() {
+    // Five stations within 150 m of each other: every one is in range of every sender, which
+    // the channel handles without a range test. A sixth station 10 km away takes that shortcut
+    // away; the records of the first five must not change (nor their outcomes: the draws are a
+    // function of sender, receiver and tick).
+    let near = [
+        st(10, 0.0, 0.0),
+        st(11, 37.5, 12.25),
+        st(12, -80.125, 40.0),
+        st(13, 20.0, -99.9),
+        st(14, -60.0, -60.0),
+    ];
+    let txs: Vec<Transmission> = near
+        .iter()
+        .map(|s| tx(s.id, s.position.0, s.position.1, MessageKind::Cpm, 1600))
+        .collect();
+    let records = |stations: &[Station]| -> Vec<(usize, u32, f32, bool)> {
+        let out = channel().tick(3, &txs, stations);
+        out.with_tx_index()
+            .map(|(k, d)| {
+                let receiver = stations[d.station() as usize].id;
+                (k, receiver, d.distance_m, d.delivered())
+            })
+            .filter(|&(_, receiver, _, _)| receiver != 99)
+            .collect()
+    };
+    let small = records(&near);
+    let mut with_far = near.to_vec();
+    with_far.push(st(99, 10_000.0, 0.0));
+    assert_eq!(small, records(&with_far));
+    // Each sender reaches the four others; station 11 is √(37.5² + 12.25²) = √1556.3125 = 39.450127 m from station 10.
+    assert_eq!(small.len(), 5 * 4);
+    assert_eq!((small[0].1, small[0].2), (11, 39.450_127));
+}

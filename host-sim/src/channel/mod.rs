@@ -380,18 +380,41 @@ impl Channel {
         let in_range: Vec<Vec<Delivery>> = sender_points
             .par_iter()
             .zip(sender_ids.par_iter())
-            .map_init(Vec::new, |scratch, (&p, &id)| {
-                let mut near = Vec::with_capacity(stations.len());
-                receivers.for_each_within(p, cfg.range_m, scratch, |i, d2| {
-                    if stations[i as usize].id != id {
-                        near.push(Delivery {
-                            packed: i << 1,
-                            distance_m: d2.sqrt() as f32,
+            .map_init(
+                || (Vec::new(), Vec::new()),
+                |(scratch, distances), (&p, &id)| {
+                    let mut near = Vec::with_capacity(stations.len());
+                    if receivers.all_within(p, cfg.range_m) {
+                        // Every station in range (a small town): no test, and the distances in
+                        // one straight loop (vector instructions), computed as
+                        // `for_each_within` computes them.
+                        let (cx, cy) = (f64::from(p.0), f64::from(p.1));
+                        distances.clear();
+                        distances.extend(station_points.iter().map(|q| {
+                            let (dx, dy) = (f64::from(q.0) - cx, f64::from(q.1) - cy);
+                            (dx * dx + dy * dy).sqrt() as f32
+                        }));
+                        for (i, (st, &distance_m)) in stations.iter().zip(&*distances).enumerate() {
+                            if st.id != id {
+                                near.push(Delivery {
+                                    packed: (i as u32) << 1,
+                                    distance_m,
+                                });
+                            }
+                        }
+                    } else {
+                        receivers.for_each_within(p, cfg.range_m, scratch, |i, d2| {
+                            if stations[i as usize].id != id {
+                                near.push(Delivery {
+                                    packed: i << 1,
+                                    distance_m: d2.sqrt() as f32,
+                                });
+                            }
                         });
                     }
-                });
-                near
-            })
+                    near
+                },
+            )
             .collect();
 
         // One Bernoulli draw per (transmission, receiver in range), counter-based; each
