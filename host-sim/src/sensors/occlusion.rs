@@ -233,10 +233,12 @@ pub(super) struct AngularIndex {
     occluders: Vec<Occluder>,
     /// Sort keys of `rebuild`: `min_distance` in total order, above the input index.
     order: Vec<u64>,
-    /// `starts[b]..starts[b + 1]` indexes `entries` for bin `b`.
-    starts: Vec<u32>,
-    /// Indices into `occluders`, per bin, ascending (so nearest first).
-    entries: Vec<u32>,
+    /// 64-bit words per bin of `masks`: `⌈occluders / 64⌉`, at least 1.
+    words: usize,
+    /// Per bin, `words` words: bit `i` (word `i / 64`) set when occluder `i` is listed in the
+    /// bin. Occluder indices ascend with distance, so the set bits in ascending order are the
+    /// bin's occluders nearest first.
+    masks: Vec<u64>,
 }
 
 impl AngularIndex {
@@ -255,8 +257,8 @@ impl AngularIndex {
         self.occluders.clear();
         self.occluders
             .extend(self.order.iter().map(|&k| items[k as u32 as usize].0));
-        // Each item's bins as at most two contiguous runs of 0..ANGULAR_BINS; counted with a
-        // difference array, then placed item by item (so every bin lists ascending indices).
+        // Each item's bins as at most two contiguous runs of 0..ANGULAR_BINS, its bit set in
+        // each of them.
         let spans = |ext: &Option<(i64, i64)>| -> [(usize, usize); 2] {
             match *ext {
                 Some((b0, b1)) if b1 - b0 + 1 < ANGULAR_BINS as i64 => {
@@ -271,34 +273,16 @@ impl AngularIndex {
                 _ => [(0, ANGULAR_BINS), (0, 0)],
             }
         };
-        let mut diff = [0i32; ANGULAR_BINS + 1];
-        for &k in &self.order {
-            let ext = &items[k as u32 as usize].1;
-            for (s, e) in spans(ext) {
-                if s < e {
-                    diff[s] += 1;
-                    diff[e] -= 1;
-                }
-            }
-        }
-        self.starts.clear();
-        self.starts.resize(ANGULAR_BINS + 1, 0);
-        let (mut count, mut total) = (0i32, 0u32);
-        for (start, &d) in self.starts[1..].iter_mut().zip(&diff[..ANGULAR_BINS]) {
-            count += d;
-            total += count as u32;
-            *start = total;
-        }
-        self.entries.clear();
-        self.entries.resize(total as usize, 0);
-        let mut fill: [u32; ANGULAR_BINS] = [0; ANGULAR_BINS];
-        fill.copy_from_slice(&self.starts[..ANGULAR_BINS]);
+        let words = self.order.len().div_ceil(64).max(1);
+        self.words = words;
+        self.masks.clear();
+        self.masks.resize(ANGULAR_BINS * words, 0);
         for (i, &k) in self.order.iter().enumerate() {
+            let (word, bit) = (i / 64, 1u64 << (i % 64));
             let ext = &items[k as u32 as usize].1;
             for (s, e) in spans(ext) {
-                for f in &mut fill[s..e] {
-                    self.entries[*f as usize] = i as u32;
-                    *f += 1;
+                for b in s..e {
+                    self.masks[b * words + word] |= bit;
                 }
             }
         }
@@ -325,17 +309,22 @@ impl AngularIndex {
         if distance > self.horizon.distance_at(b) {
             return Some(Cut::Horizon); // behind a building edge that covers the whole bin
         }
-        let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);
-        for &i in &self.entries[s..e] {
-            let occ = self.occluders[i as usize];
-            if occ.min_distance > distance {
-                break; // nearest first: nothing farther can cut the segment
-            }
-            if occ.id != target
-                && Some(occ.id) != skip
-                && segment_hits_outline(sensor, corner, outline(occ.id))
-            {
-                return Some(Cut::By(occ.id));
+        let row = self.masks.get(b * self.words..(b + 1) * self.words)?;
+        for (w, &word) in row.iter().enumerate() {
+            let mut m = word;
+            while m != 0 {
+                let i = w * 64 + m.trailing_zeros() as usize;
+                m &= m - 1;
+                let occ = self.occluders[i];
+                if occ.min_distance > distance {
+                    return None; // nearest first: nothing farther can cut the segment
+                }
+                if occ.id != target
+                    && Some(occ.id) != skip
+                    && segment_hits_outline(sensor, corner, outline(occ.id))
+                {
+                    return Some(Cut::By(occ.id));
+                }
             }
         }
         None
