@@ -55,12 +55,12 @@ pub(super) struct Horizon {
     pub reach: [f32; HORIZON_BINS],
     /// The farthest [`reach`](Self::reach) over all bins (−1 if no camera looks anywhere).
     pub max_reach: f32,
-    /// Range-maximum table of `reach` (cyclic): `levels[k - 1][i]` is the farthest reach over
+    /// Range-maximum table of `reach` (cyclic): `levels[k][i]` is the farthest reach over
     /// the `2^k` bins from `i`, so [`reach_over`](Self::reach_over) takes two lookups.
-    levels: [[f32; HORIZON_BINS]; LEVELS],
+    levels: [[f32; HORIZON_BINS]; LEVELS + 1],
 }
 
-/// Levels of the range-maximum table: spans 2, 4, …, [`HORIZON_BINS`].
+/// Levels of the range-maximum table above the bins themselves: spans 2, 4, …, [`HORIZON_BINS`].
 const LEVELS: usize = HORIZON_BINS.trailing_zeros() as usize;
 
 impl Default for Horizon {
@@ -69,7 +69,7 @@ impl Default for Horizon {
             distance: [f32::INFINITY; HORIZON_BINS],
             reach: [f32::INFINITY; HORIZON_BINS],
             max_reach: f32::INFINITY,
-            levels: [[f32::INFINITY; HORIZON_BINS]; LEVELS],
+            levels: [[f32::INFINITY; HORIZON_BINS]; LEVELS + 1],
         }
     }
 }
@@ -120,10 +120,10 @@ impl Horizon {
                 *d = x.max(y);
             }
         }
-        span_max(&self.reach, &mut self.levels[0], 1);
-        for k in 1..LEVELS {
+        self.levels[0] = self.reach;
+        for k in 1..=LEVELS {
             let (done, rest) = self.levels.split_at_mut(k);
-            span_max(&done[k - 1], &mut rest[0], 1 << k);
+            span_max(&done[k - 1], &mut rest[0], 1 << (k - 1));
         }
     }
 
@@ -233,12 +233,9 @@ impl Horizon {
                 let len = (b - a + 1) as u32;
                 let k = 31 - len.leading_zeros();
                 let wrap = |i: i64| i.rem_euclid(HORIZON_BINS as i64) as usize;
-                let r = if k == 0 {
-                    self.reach[wrap(a)]
-                } else {
-                    let level = &self.levels[k as usize - 1];
-                    level[wrap(a)].max(level[wrap(b + 1 - (1 << k))])
-                };
+                // (Level 0 is `reach` itself: one bin is two lookups of the same value.)
+                let level = &self.levels[k as usize];
+                let r = level[wrap(a)].max(level[wrap(b + 1 - (1 << k))]);
                 r.max(-1.0)
             }
             _ => self.max_reach,

@@ -535,6 +535,29 @@ impl SensingWorld {
         type Items = Vec<(Occluder, Option<(i64, i64)>)>;
         let consider = |id: ShapeId, items: &mut Items, targets: &mut Vec<ShapeId>| {
             let shape = self.shape(id);
+            let is_target = id.0 & OBSTACLE_BIT == 0
+                || self.statics[(id.0 & !OBSTACLE_BIT) as usize].detectable;
+            if !is_large(shape.radius) {
+                // A road user or street furniture: its bounds are its bounding circle's (as
+                // `min_distance_at` and `angular_extent_at` give them), and the three cuts
+                // below are taken together, without a branch (each is a coin flip to the branch
+                // predictor): the item is pushed, and popped again unless it is kept.
+                let offset = Offset::new(sensor, shape.centre);
+                let dmin = circle_distance_at(offset, shape.radius);
+                let bins = bin_range(circle_extent_at(offset, shape.radius));
+                let keep = view.may_see(shape.centre, shape.radius)
+                    & !(dmin > max_reach)
+                    & !(dmin > horizon.reach_over(bins));
+                let occluder = Occluder {
+                    id,
+                    min_distance: dmin,
+                };
+                items.push((occluder, bins));
+                items.truncate(items.len() - usize::from(!keep));
+                targets.push(id);
+                targets.truncate(targets.len() - usize::from(!(keep & is_target)));
+                return;
+            }
             if !view.may_see(shape.centre, shape.radius) {
                 return;
             }
@@ -572,8 +595,6 @@ impl SensingWorld {
                 },
                 bins,
             ));
-            let is_target = id.0 & OBSTACLE_BIT == 0
-                || self.statics[(id.0 & !OBSTACLE_BIT) as usize].detectable;
             if is_target {
                 targets.push(id);
             }
