@@ -545,9 +545,10 @@ impl SensingWorld {
                 let offset = Offset::new(sensor, shape.centre);
                 let dmin = circle_distance_at(offset, shape.radius);
                 let bins = bin_range(circle_extent_at(offset, shape.radius));
+                // (`dmin` is never NaN: `circle_distance_at` takes its maximum with 0.)
                 let keep = view.may_see(shape.centre, shape.radius)
-                    & !(dmin > max_reach)
-                    & !(dmin > horizon.reach_over(bins));
+                    & (dmin <= max_reach)
+                    & (dmin <= horizon.reach_over(bins));
                 let occluder = Occluder {
                     id,
                     min_distance: dmin,
