@@ -2,6 +2,7 @@
 //! visibility computations (indexed, and the all-pairs reference it must equal).
 
 use std::collections::HashMap;
+use std::hint::select_unpredictable;
 
 use civs_firmware::messages::PerceivedObject;
 
@@ -281,14 +282,12 @@ impl<'a> View<'a> {
     /// view. Both angles lie in [−π, π], so one conditional turn wraps their difference.
     #[inline]
     fn sees(&self, angle: f32, distance: f32) -> bool {
-        self.cameras.iter().any(|c| {
-            let mut d = angle - c.centre;
-            if d > PI {
-                d -= TAU;
-            } else if d < -PI {
-                d += TAU;
-            }
-            distance <= c.range && d.abs() <= c.half
+        // Every camera, without a branch (near a view's edge the answer is a coin flip).
+        self.cameras.iter().fold(false, |seen, c| {
+            let d = angle - c.centre;
+            let d = select_unpredictable(d > PI, d - TAU, d);
+            let d = select_unpredictable(d < -PI, d + TAU, d);
+            seen | ((distance <= c.range) & (d.abs() <= c.half))
         })
     }
 }
