@@ -16,6 +16,7 @@
 //! of ahead/left, heading `σ_h = σ_h0 + σ_h1·d`, speed `σ_v = σ_v0 + σ_v1·d`.
 
 use rand::Rng;
+use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::camera::{check, SensorConfigError};
@@ -185,14 +186,13 @@ impl NoiseModel {
     }
 }
 
-/// Two independent standard normal draws (Box–Muller on two uniforms from `rng`).
+/// Two independent standard normal draws from `rng`, by `rand_distr`'s ziggurat sampler (most
+/// draws take one 64-bit number and a table lookup, where Box–Muller takes a logarithm, a
+/// square root, a sine and a cosine).
 pub fn standard_normal_pair(rng: &mut impl Rng) -> (f32, f32) {
-    // u1 in (0, 1] so the logarithm is finite.
-    let u1: f64 = 1.0 - rng.gen::<f64>();
-    let u2: f64 = rng.gen::<f64>();
-    let r = (-2.0 * u1.ln()).sqrt();
-    let (s, c) = (core::f64::consts::TAU * u2).sin_cos();
-    ((r * c) as f32, (r * s) as f32)
+    let a: f64 = rng.sample(StandardNormal);
+    let b: f64 = rng.sample(StandardNormal);
+    (a as f32, b as f32)
 }
 
 #[cfg(test)]
