@@ -467,8 +467,8 @@ impl SensingWorld {
         // and queried that much farther out.
         let agent_pad = self.max_agent_radius + 0.01;
         let query = range + self.max_agent_radius;
-        if reused {
-            // The statics are stored: only the agents' cells.
+        // The agents of the cells of their own grid that survive.
+        let agents_by_cell = |near_agents: &mut Vec<u32>| {
             let (qmin, qmax) = (
                 (sensor.0 - query, sensor.1 - query),
                 (sensor.0 + query, sensor.1 + query),
@@ -478,6 +478,10 @@ impl SensingWorld {
                     near_agents.extend(items.iter().filter(|&&i| Some(i as usize) != ego_index));
                 }
             });
+        };
+        if reused {
+            // The statics are stored: only the agents' cells.
+            agents_by_cell(near_agents);
         } else if let Some(offset) = self.agent_cells_offset {
             // Both grids on the same cells: one test per cell. A cell holding agents is tested
             // with the agents' (larger) pad, and its statics are taken if it survives that: a
@@ -510,15 +514,7 @@ impl SensingWorld {
                     near_statics.extend(items.iter().filter(|&&i| stamps.first(i)));
                 }
             });
-            let (qmin, qmax) = (
-                (sensor.0 - query, sensor.1 - query),
-                (sensor.0 + query, sensor.1 + query),
-            );
-            self.agent_grid.for_each_cell(qmin, qmax, |lo, hi, items| {
-                if cell_survives(lo, hi, agent_pad) {
-                    near_agents.extend(items.iter().filter(|&&i| Some(i as usize) != ego_index));
-                }
-            });
+            agents_by_cell(near_agents);
         }
 
         // Occluders (and target candidates): everything near enough to cut a ray of length
