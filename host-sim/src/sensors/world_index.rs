@@ -183,9 +183,6 @@ pub struct SensingWorld {
 pub(super) struct Scratch {
     near_agents: Vec<u32>,
     near_statics: Vec<u32>,
-    /// A standing observer's stored static items and targets (see `standing.rs`).
-    static_items: Vec<(Occluder, Option<(i64, i64)>)>,
-    static_targets: Vec<ShapeId>,
     stamps: Stamps,
     items: Vec<(Occluder, Option<(i64, i64)>)>,
     targets: Vec<ShapeId>,
@@ -430,12 +427,13 @@ impl SensingWorld {
         //
         // A standing observer's static half (this horizon and reach, and the static items
         // below) may be stored from an earlier tick: see `standing.rs`.
+        // A reuse leaves the stored static items and targets in `s.items` and `s.targets`.
         let reused = self.static_views.restore(
             ego,
             &cfg.cameras,
             &mut s.index.horizon,
-            &mut s.static_items,
-            &mut s.static_targets,
+            &mut s.items,
+            &mut s.targets,
         );
         if !reused {
             self.horizon_of(&view, &mut s.index.horizon);
@@ -525,8 +523,10 @@ impl SensingWorld {
         let max_reach = s.index.horizon.max_reach;
         let horizon = &s.index.horizon;
         let (items, targets) = (&mut s.items, &mut s.targets);
-        items.clear();
-        targets.clear();
+        if !reused {
+            items.clear();
+            targets.clear();
+        }
         type Items = Vec<(Occluder, Option<(i64, i64)>)>;
         let consider = |id: ShapeId, items: &mut Items, targets: &mut Vec<ShapeId>| {
             let shape = self.shape(id);
@@ -557,19 +557,17 @@ impl SensingWorld {
             if !view.may_see(shape.centre, shape.radius) {
                 return;
             }
+            // A building: its exact bounds cost an angle and a division per vertex, so its
+            // bounding circle is tried first. The circle's distance is at most the exact one,
+            // and its extent holds the exact one (both padded alike; the circle's half-angle
+            // bound exceeds the true half-angle by more than the angle errors whenever the exact
+            // extent is used, d <= 4 r), so its bins hold the exact bins and their reach is no
+            // less: beyond the circle's reach, beyond the exact one.
             let offset = Offset::new(sensor, shape.centre);
-            if is_large(shape.radius) {
-                // A building: its exact bounds cost an angle and a division per vertex, so its
-                // bounding circle is tried first. The circle's distance is at most the exact
-                // one, and its extent holds the exact one (both padded alike; the circle's
-                // half-angle bound exceeds the true half-angle by more than the angle errors
-                // whenever the exact extent is used, d <= 4 r), so its bins hold the exact bins
-                // and their reach is no less: beyond the circle's reach, beyond the exact one.
-                let near = circle_distance_at(offset, shape.radius);
-                let circle_bins = bin_range(circle_extent_at(offset, shape.radius));
-                if near > max_reach || near > horizon.reach_over(circle_bins) {
-                    return;
-                }
+            let near = circle_distance_at(offset, shape.radius);
+            let circle_bins = bin_range(circle_extent_at(offset, shape.radius));
+            if near > max_reach || near > horizon.reach_over(circle_bins) {
+                return;
             }
             let dmin = min_distance_at(sensor, offset, shape.radius, shape.outline);
             if dmin > max_reach {
@@ -595,29 +593,21 @@ impl SensingWorld {
                 targets.push(id);
             }
         };
-        // Agents, then statics (their order changes no answer: whether a line of sight is cut
-        // does not depend on which occluder is tried first, and the targets are sorted below).
-        for &i in &s.near_agents {
-            consider(ShapeId(i), items, targets);
-        }
-        if reused {
-            items.extend_from_slice(&s.static_items);
-            targets.extend_from_slice(&s.static_targets);
-        } else {
-            let (agent_items, agent_targets) = (items.len(), targets.len());
+        // Statics (unless stored), then agents (their order changes no answer: whether a line
+        // of sight is cut does not depend on which occluder is tried first, and the targets are
+        // sorted below).
+        if !reused {
             for &i in &s.near_statics {
                 consider(ShapeId(i | OBSTACLE_BIT), items, targets);
             }
             // Stored for a vehicle at rest, which is likely to have the same pose next tick.
             if ego.speed == 0.0 {
-                self.static_views.store(
-                    ego,
-                    &cfg.cameras,
-                    horizon,
-                    &items[agent_items..],
-                    &targets[agent_targets..],
-                );
+                self.static_views
+                    .store(ego, &cfg.cameras, horizon, items, targets);
             }
+        }
+        for &i in &s.near_agents {
+            consider(ShapeId(i), items, targets);
         }
         s.index.rebuild(&s.items);
 
