@@ -173,6 +173,15 @@ impl Delivery {
         }
     }
 
+    /// This attempt (undrawn) with its outcome.
+    #[inline]
+    fn drawn(self, delivered: bool) -> Self {
+        Delivery {
+            packed: self.packed | u32::from(delivered),
+            ..self
+        }
+    }
+
     /// Receiver's index in the stations slice given to [`Channel::tick`].
     #[inline]
     pub fn station(self) -> u32 {
@@ -396,19 +405,13 @@ impl Channel {
                         }));
                         for (i, (st, &distance_m)) in stations.iter().zip(&*distances).enumerate() {
                             if st.id != id {
-                                near.push(Delivery {
-                                    packed: (i as u32) << 1,
-                                    distance_m,
-                                });
+                                near.push(Delivery::new(i as u32, distance_m, false));
                             }
                         }
                     } else {
                         receivers.for_each_within(p, cfg.range_m, scratch, |i, d2| {
                             if stations[i as usize].id != id {
-                                near.push(Delivery {
-                                    packed: i << 1,
-                                    distance_m: d2.sqrt() as f32,
-                                });
+                                near.push(Delivery::new(i, d2.sqrt() as f32, false));
                             }
                         });
                     }
@@ -428,10 +431,7 @@ impl Channel {
         }
         out.starts.push(total);
         // Every element is overwritten below: last tick's stay in place of a fresh fill.
-        let blank = Delivery {
-            packed: 0,
-            distance_m: 0.0,
-        };
+        let blank = Delivery::new(0, 0.0, false);
         out.deliveries.truncate(total);
         out.deliveries.resize(total, blank);
         let mut slices: Vec<&mut [Delivery]> = Vec::with_capacity(transmissions.len());
@@ -470,10 +470,7 @@ impl Channel {
                         let i = undrawn.station() as usize;
                         let (receiver, threshold) = receiving[i];
                         let delivered = stream.bits(t.sender, receiver) < threshold;
-                        *d = Delivery {
-                            packed: undrawn.packed | u32::from(delivered),
-                            distance_m: undrawn.distance_m,
-                        };
+                        *d = undrawn.drawn(delivered);
                         // No branch on the (coin-flip) outcome: a mispredicted branch per
                         // delivery would cost more than the rest of the loop.
                         bits[i] += select_unpredictable(delivered, size, 0);

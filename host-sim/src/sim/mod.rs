@@ -171,6 +171,16 @@ pub struct StageTimes {
     pub metrics: Duration,
 }
 
+impl std::ops::AddAssign for StageTimes {
+    fn add_assign(&mut self, other: StageTimes) {
+        self.traffic += other.traffic;
+        self.sensing += other.sensing;
+        self.protocols += other.protocols;
+        self.channel += other.channel;
+        self.metrics += other.metrics;
+    }
+}
+
 /// The time since `clock`, restarting it.
 fn lap(clock: &mut Instant) -> Duration {
     let now = Instant::now();
@@ -268,13 +278,8 @@ impl<'a> Simulation<'a> {
             scope.spawn(|_| row = Some(back.tick(t, &agents, detections, &mut back_stages)));
             more.then(|| front.sense(t + 1, &mut ahead_stages))
         });
-        for stages in [back_stages, ahead_stages] {
-            self.stages.traffic += stages.traffic;
-            self.stages.sensing += stages.sensing;
-            self.stages.protocols += stages.protocols;
-            self.stages.channel += stages.channel;
-            self.stages.metrics += stages.metrics;
-        }
+        self.stages += back_stages;
+        self.stages += ahead_stages;
         self.ahead = ahead;
         self.tick += 1;
         Ok(row)
@@ -501,15 +506,11 @@ fn vehicle_ticks(connected: &[&Agent], decided: &[Decided]) -> Vec<VehicleTick> 
 /// Every transmission of the tick with its deliveries (the channel groups them by transmission:
 /// `starts[k]..starts[k + 1]`), for the metrics.
 fn messages<'o>(outgoing: &Outgoing, outcome: &'o TickOutcome) -> Vec<MessageReceptions<'o>> {
-    let starts = &outcome.starts;
-    (0..outgoing.tx.len())
-        .map_while(|k| {
-            let (start, end) = (*starts.get(k)?, *starts.get(k + 1)?);
-            Some(MessageReceptions {
-                sender: outgoing.tx[k].sender,
-                cpm: outgoing.tx_cpm.get(k).copied().flatten(),
-                receptions: outcome.deliveries.get(start..end).unwrap_or(&[]),
-            })
+    (outgoing.tx.iter().zip(&outgoing.tx_cpm).enumerate())
+        .map(|(k, (tx, &cpm))| MessageReceptions {
+            sender: tx.sender,
+            cpm,
+            receptions: outcome.of(k),
         })
         .collect()
 }
