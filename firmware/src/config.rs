@@ -25,6 +25,9 @@ pub const MAX_OBJECTS: usize = 64;
 /// Ticks between two CPMs carrying the sensor-information container (once a second at 10 Hz:
 /// ticks 0, 10, 20, …).
 pub const SENSOR_INFO_PERIOD_TICKS: u32 = 10;
+/// The decision tick, milliseconds: the paper's 100 ms (CPMs and BSMs at 10 Hz). The one
+/// statement of the tick for the whole workspace; the host derives its seconds from it.
+pub const TICK_MS: u32 = 100;
 
 /// Largest postcard payload of one wire frame, bytes (a sensor frame or CPM with
 /// [`MAX_OBJECTS`] objects needs at most about 2 KB; see `firmware/src/wire/FORMAT.md`).
@@ -67,6 +70,10 @@ pub struct ObuConfig {
     pub cpm_sensor_info_bytes: u32,
     /// Sensor descriptions in that container (the three roof cameras).
     pub cpm_sensor_descriptions: u32,
+    /// A received CPM's object within this distance of the ego's own position is the ego itself
+    /// (connected cars see each other) and marks no Object-from-CPM, metres (2.5: half the
+    /// connected vehicles' 4.54 m length, past the reporter's position noise). `docs/departures.md`.
+    pub self_report_radius_m: f32,
 }
 
 impl ObuConfig {
@@ -83,6 +90,7 @@ impl ObuConfig {
         cpm_object_bytes: 35,
         cpm_sensor_info_bytes: 35,
         cpm_sensor_descriptions: 3,
+        self_report_radius_m: 2.5,
     };
 }
 

@@ -136,6 +136,90 @@ impl StateWindow {
     }
 }
 
+/// Bytes of one row in the compact encoding: one per cell, then ψ.
+pub const COMPACT_ROW: usize = CELLS + 1;
+/// Bytes of a whole window in the compact encoding ([`StateWindow::to_compact`]).
+pub const COMPACT_LEN: usize = WINDOW * COMPACT_ROW;
+
+/// A window in its compact encoding: [`COMPACT_LEN`] bytes, rows oldest first, each row the 15
+/// cells' Table I ids (1–13) then ψ (1–5); a missing row is all zeros. 160 bytes instead of the
+/// tensor's 2,100 floats: what a replay buffer keeps.
+pub type CompactState = [u8; COMPACT_LEN];
+
+/// Why [`StateWindow::from_compact`] refused bytes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CompactError {
+    /// Row `row`, byte `byte` holds `value`, which is no Table I id (cells) or ψ level (last byte),
+    /// and the row is not all zeros (missing).
+    BadByte {
+        /// Row, 0 = oldest.
+        row: usize,
+        /// Byte within the row.
+        byte: usize,
+        /// The value found.
+        value: u8,
+    },
+}
+
+impl core::fmt::Display for CompactError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            CompactError::BadByte { row, byte, value } => write!(
+                f,
+                "compact state row {row} byte {byte} is {value}: cells take Table I ids 1-13, \
+                 the last byte a network load 1-5, and a missing row is all zeros"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for CompactError {}
+
+impl StateWindow {
+    /// The window in its compact encoding (see [`CompactState`]).
+    pub fn to_compact(&self) -> CompactState {
+        let mut out = [0u8; COMPACT_LEN];
+        for (t, chunk) in out.chunks_exact_mut(COMPACT_ROW).enumerate() {
+            let Some(row) = self.row(t) else { continue };
+            for (byte, category) in chunk.iter_mut().zip(row.cells.iter()) {
+                *byte = category.table_id();
+            }
+            if let Some(last) = chunk.last_mut() {
+                *last = row.psi.level();
+            }
+        }
+        out
+    }
+
+    /// The window that [`StateWindow::to_compact`] encoded (its rows; the tick numbering is not
+    /// part of a state, so the result has no last tick). Every byte is checked.
+    pub fn from_compact(bytes: &CompactState) -> Result<StateWindow, CompactError> {
+        let mut window = StateWindow::new();
+        for (t, chunk) in bytes.chunks_exact(COMPACT_ROW).enumerate() {
+            if chunk.iter().all(|&b| b == 0) {
+                window.append(None);
+                continue;
+            }
+            let mut row = Row::default();
+            for (byte, (cell, &id)) in row.cells.iter_mut().zip(chunk.iter()).enumerate() {
+                *cell = Category::from_table_id(id).ok_or(CompactError::BadByte {
+                    row: t,
+                    byte,
+                    value: id,
+                })?;
+            }
+            let psi = chunk.last().copied().unwrap_or(0);
+            row.psi = NetworkLoad::new(psi).map_err(|_| CompactError::BadByte {
+                row: t,
+                byte: CELLS,
+                value: psi,
+            })?;
+            window.append(Some(row));
+        }
+        Ok(window)
+    }
+}
+
 impl Default for StateWindow {
     fn default() -> Self {
         Self::new()

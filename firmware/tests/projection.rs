@@ -295,3 +295,33 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_cpm_reporting_the_ego_itself_marks_no_object_but_one_three_metres_ahead_does() {
+    // Ego station 7 at (100, 50) heading north; CPM sender 9 at (80, 90) facing west. In the
+    // sender's frame the ego is 20 m behind it and 40 m to its left: car(-20, 40) is the ego.
+    let ego = bsm(7, 100.0, 50.0, core::f32::consts::FRAC_PI_2);
+    let me = [cpm(
+        9,
+        80.0,
+        90.0,
+        core::f32::consts::PI,
+        &[car(-20.0, 40.0)],
+    )];
+    let states = project_states(&C, &ego, &[], &[], &me);
+    assert!(
+        states.iter().all(|s| !s.cpm_object),
+        "the ego reported back is no object"
+    );
+    // 3 m ahead of the ego, world (100, 53): sender frame (-20, 37); ego frame (3, 0) → cell 2.
+    let ahead = [cpm(
+        9,
+        80.0,
+        90.0,
+        core::f32::consts::PI,
+        &[car(-20.0, 37.0)],
+    )];
+    let states = project_states(&C, &ego, &[], &[], &ahead);
+    assert!(states[2].cpm_object);
+    assert_eq!(states.iter().filter(|s| s.cpm_object).count(), 1);
+}

@@ -137,3 +137,64 @@ fn a_tick_that_does_not_follow_resets_the_window() {
     );
     assert_eq!(summary(&tensor(&w), 8), (15.0, 0.5));
 }
+
+#[test]
+fn the_compact_encoding_is_table_ids_then_psi_per_row_and_zeros_for_missing_rows() {
+    let mut w = StateWindow::new();
+    // Ticks 7 and 9: tick 8 is a missing row, and the seven rows before 7 are missing too.
+    w.push(
+        7,
+        row(3, 4, Category::from_table_id(9).expect("id 9 exists")),
+    );
+    w.push(
+        9,
+        row(5, 14, Category::from_table_id(13).expect("id 13 exists")),
+    );
+    let bytes = w.to_compact();
+    assert_eq!(bytes.len(), WINDOW * (CELLS + 1));
+    // Rows 0..=6 and row 8 are missing: all zeros.
+    for t in (0..7).chain([8]) {
+        assert!(
+            bytes[t * 16..(t + 1) * 16].iter().all(|&b| b == 0),
+            "row {t}"
+        );
+    }
+    // Row 7 (tick 7): Empty (1) everywhere but cell 4 (9), then ψ = 3.
+    let mut expected = [1u8; 16];
+    expected[4] = 9;
+    expected[15] = 3;
+    assert_eq!(bytes[7 * 16..8 * 16], expected);
+    // Row 9 (tick 9): cell 14 is 13, ψ = 5.
+    let mut expected = [1u8; 16];
+    expected[14] = 13;
+    expected[15] = 5;
+    assert_eq!(bytes[9 * 16..10 * 16], expected);
+    // Decoded by the firmware, it writes the same input tensor.
+    let back = StateWindow::from_compact(&bytes).expect("valid bytes");
+    assert_eq!(tensor(&back), tensor(&w));
+    assert_eq!(back.to_compact(), bytes);
+}
+
+#[test]
+fn a_compact_state_with_a_byte_out_of_range_is_refused_with_its_place() {
+    let mut w = StateWindow::new();
+    w.push(
+        0,
+        row(2, 0, Category::from_table_id(1).expect("id 1 exists")),
+    );
+    let mut bytes = w.to_compact();
+    bytes[9 * 16 + 3] = 14; // no Table I id 14
+    let err = StateWindow::from_compact(&bytes).expect_err("14 is no category");
+    assert_eq!(
+        err,
+        civs_firmware::window::CompactError::BadByte {
+            row: 9,
+            byte: 3,
+            value: 14
+        }
+    );
+    let mut bytes = w.to_compact();
+    bytes[9 * 16 + 15] = 6; // ψ has 5 levels
+    let err = StateWindow::from_compact(&bytes).expect_err("ψ 6 does not exist");
+    assert!(err.to_string().contains("row 9 byte 15 is 6"), "{err}");
+}

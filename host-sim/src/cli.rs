@@ -36,6 +36,10 @@ pub enum Command {
     /// Print the default configuration: every key of `--config` files with its default value,
     /// as TOML (save it, edit it, pass it with `--config`).
     Defaults,
+    /// Train the paper's DQN on the simulated world: checkpoints, learning curve on held-out
+    /// town02 runs, final weights, int8 blob and ONNX (needs a build with `--features train`).
+    #[cfg(feature = "train")]
+    Train(crate::train_cmd::TrainArgs),
 }
 
 /// The keys of a run, each overriding the `--config` file (and the file the defaults).
@@ -176,6 +180,8 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
             what: BenchCommand::Sim { run },
         } => bench_sim(&run),
         Command::Plot(args) => crate::plot::plot(&args.runs, &args.out),
+        #[cfg(feature = "train")]
+        Command::Train(args) => crate::train_cmd::train_command(&args),
         Command::Defaults => {
             print_out(&format!(
                 "{DEFAULTS_HEADER}{}",

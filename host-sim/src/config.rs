@@ -12,6 +12,8 @@ use serde::{Deserialize, Serialize};
 use crate::channel::ChannelConfig;
 use crate::metrics::MetricsConfig;
 use crate::protocols::etsi::EtsiConfig;
+use crate::protocols::novelty::NoveltyConfig;
+use crate::protocols::random::RandomConfig;
 use crate::protocols::ProtocolKind;
 use crate::sensors::CameraConfig;
 use crate::traffic::TrafficConfig;
@@ -85,6 +87,10 @@ pub struct RunConfig {
     pub metrics: MetricsConfig,
     /// The OBU's message sizes and network-load thresholds (`[obu]`).
     pub obu: ObuSettings,
+    /// The `random` reference protocol (`[random]`).
+    pub random: RandomConfig,
+    /// The `novelty` reference protocol (`[novelty]`).
+    pub novelty: NoveltyConfig,
 }
 
 /// The OBU parameters a run may change (`[obu]`): message sizes on air and the ψ thresholds,
@@ -173,6 +179,8 @@ impl Default for RunConfig {
             etsi: EtsiConfig::default(),
             metrics: MetricsConfig::default(),
             obu: ObuSettings::default(),
+            random: RandomConfig::default(),
+            novelty: NoveltyConfig::default(),
         }
     }
 }
@@ -251,7 +259,7 @@ impl RunConfig {
 
     /// Ticks of 100 ms the run simulates.
     pub fn ticks(&self) -> u32 {
-        (self.duration * 10.0 + 1e-6).floor() as u32
+        (self.duration / crate::TICK_S + 1e-6).floor() as u32
     }
 
     /// Check every value against its allowed range and the combination of keys.
@@ -296,6 +304,30 @@ impl RunConfig {
             other => ConfigError::Section(other.to_string()),
         })?;
         self.obu.validate()?;
+        let share = self.random.transmit_share;
+        if !(0.0..=1.0).contains(&share) {
+            return Err(invalid(
+                "random.transmit_share",
+                share,
+                "a share within 0..=1",
+            ));
+        }
+        let radius = self.novelty.radius_m;
+        if !(radius.is_finite() && radius >= 0.0) {
+            return Err(invalid(
+                "novelty.radius_m",
+                radius,
+                "a finite distance ≥ 0 m",
+            ));
+        }
+        // The loop steps one tick of 100 ms; the channel's τ is that tick (Eq. 1).
+        if (self.channel.tau_s - crate::TICK_S).abs() > 1e-9 {
+            return Err(invalid(
+                "channel.tau_s",
+                self.channel.tau_s,
+                "0.1 s: the simulation steps 100 ms ticks and τ is the tick (Eq. 1)",
+            ));
+        }
         // Their messages name the key (`sensors.…`, `channel.…`) and the allowed values.
         self.sensors
             .validate()

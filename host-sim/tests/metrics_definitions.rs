@@ -45,6 +45,7 @@ fn vehicle(id: u32, detected: &[u32], psi: u8) -> VehicleTick {
         id,
         detected: detected.to_vec(),
         psi,
+        sent: false,
     }
 }
 

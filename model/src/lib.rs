@@ -5,12 +5,20 @@
 //! ([`network`]), random valid input states ([`state`]), post-training int8 quantisation in the
 //! firmware's convention ([`mod@quantize`]) and the writer of the firmware's model blob ([`blob`]).
 //!
-//! Training (Double DQN), ONNX export and equivalence checks with tract come in later issues.
+//! The environment contract between the simulator and the learner is [`env`]; with the `train`
+//! feature, [`train`] holds the Double-DQN trainer (burn) and the ONNX export, and with `verify`,
+//! [`verify`] checks the firmware against tract-onnx.
 
 pub mod blob;
+pub mod env;
 pub mod network;
 pub mod quantize;
 pub mod state;
+#[cfg(feature = "train")]
+pub mod train;
+#[cfg(feature = "verify")]
+pub mod verify;
+pub mod weights;
 
 pub use network::{FloatLayer, FloatModel};
 pub use quantize::{quantize, QuantiseError, QuantizedLayer, QuantizedModel};

@@ -81,6 +81,12 @@ pub fn project_states(
         });
         for o in &c.objects {
             let (x, y) = c.pose.to_world(o.ahead, o.left);
+            // The ego reported back to itself is no object of its surroundings.
+            let (dx, dy) = (x - ego.pose.x, y - ego.pose.y);
+            let r = config.self_report_radius_m;
+            if dx * dx + dy * dy <= r * r {
+                continue;
+            }
             mark(ego_cell_of_world(x, y), &|s| s.cpm_object = true);
         }
     }

@@ -70,7 +70,7 @@ impl Default for ChannelConfig {
             range_m: 300.0,
             interference_m: 500.0,
             gamma_bps: 6.0e6,
-            tau_s: 0.1,
+            tau_s: crate::TICK_S,
             lambda: LambdaCount::CpmSenders,
         }
     }

@@ -3,14 +3,17 @@
 //! Every definition counts over *connected vehicle × tick* pairs (micro-averaged: a ratio is the
 //! sum of its numerators over the sum of its denominators, so busy ticks weigh more):
 //!
-//! - **Detection ratio** (the paper's Fig. 8): the share of ground-truth road users — agents of
-//!   any kind other than the ego, never buildings or street furniture — whose centre lies within
-//!   `eval_radius_m` (75 m) of the ego's centre, that the ego *knows of*: its own cameras detect
-//!   the agent this tick, or a CPM it received within the last `window_ticks` (W = 10, ticks
-//!   t − W + 1 … t) reports an object that *matches* the agent. Matching: a CPM object matches the
-//!   agent the sender's camera detection behind that object belongs to (the simulator maps the
-//!   sender's track id back to its ground truth when the CPM is generated). `detection_ratio_local`
-//!   is the same with the ego's own cameras only.
+//! - **Detection ratio** (the paper's Fig. 8, `DESIGN.md` §1: per tick, no memory): the share of
+//!   ground-truth road users — agents of any kind other than the ego, never buildings or street
+//!   furniture — whose centre lies within `eval_radius_m` (75 m) of the ego's centre, that the
+//!   ego *knows of* at tick t: its own cameras detect the agent at t, or a CPM delivered to it at
+//!   t reports an object that *matches* the agent. Matching: a CPM object matches the agent the
+//!   sender's camera detection behind that object belongs to (the simulator maps the sender's
+//!   track id back to its ground truth when the CPM is generated).
+//!   `detection_ratio_tracked` is the same with 1 s of memory: a CPM received within the last
+//!   `window_ticks` (W = 10, ticks t − W + 1 … t) counts (what a receiver keeping tracks for W
+//!   knows; the fair reading for ETSI's rules, which resend an unchanged object once a second).
+//!   `detection_ratio_local` is the same with the ego's own cameras only.
 //! - **Environmental Awareness Ratio** (Günther, Riebl, Wolf, Fernandes, "Collective perception
 //!   and decentralized congestion control in vehicular ad-hoc networks", IEEE VNC 2016: the share
 //!   of vehicles within a radius known through V2X): the share of road users within 75 m that the
@@ -88,6 +91,8 @@ pub struct VehicleTick {
     pub detected: Vec<u32>,
     /// Its network-load level ψ this tick, 1–5.
     pub psi: u8,
+    /// Whether it sent a CPM this tick (a Transmit, for `drl`).
+    pub sent: bool,
 }
 
 /// A CPM sent this tick.
@@ -160,7 +165,8 @@ pub struct TickRow {
     pub cpm_delivered: u64,
     /// Channel load of the tick.
     pub channel_load: f64,
-    /// Detection ratio of this tick alone (empty when no road user was within range).
+    /// Detection ratio of this tick alone, the paper's reading (empty when no road user was
+    /// within range).
     pub detection_ratio: Option<f64>,
     /// EAR of this tick alone.
     pub ear: Option<f64>,
@@ -173,6 +179,7 @@ pub struct TickRow {
 struct PairCounts {
     truth: u64,
     known: u64,
+    known_now: u64,
     known_local: u64,
     ear_known: u64,
     /// Samples per age in ticks (0 … W − 1).
@@ -192,6 +199,7 @@ pub struct Metrics {
     vehicle_ticks: u64,
     truth: u64,
     known: u64,
+    known_now: u64,
     known_local: u64,
     ear_known: u64,
     cpms: u64,
@@ -204,6 +212,8 @@ pub struct Metrics {
     channel_load_sum: f64,
     channel_load_max: f64,
     psi: [u64; PSI_LEVELS],
+    /// Per ψ level: vehicle-ticks that sent a CPM.
+    psi_sent: [u64; PSI_LEVELS],
     aoi: Vec<u64>,
 }
 
@@ -221,6 +231,7 @@ impl Metrics {
             vehicle_ticks: 0,
             truth: 0,
             known: 0,
+            known_now: 0,
             known_local: 0,
             ear_known: 0,
             cpms: 0,
@@ -233,6 +244,7 @@ impl Metrics {
             channel_load_sum: 0.0,
             channel_load_max: 0.0,
             psi: [0; PSI_LEVELS],
+            psi_sent: [0; PSI_LEVELS],
             aoi: vec![0; window],
         }
     }
@@ -265,7 +277,7 @@ impl Metrics {
         let counts = self.evaluate(input, &agent_slots, &slot_by_id);
         let mut row = TickRow {
             tick: t,
-            time_s: summary::round6(f64::from(t + 1) * 0.1),
+            time_s: summary::round6(f64::from(t + 1) * crate::TICK_S),
             agents: input.agents.len(),
             connected: input.vehicles.len(),
             cpms: input.cpms.len(),
@@ -288,10 +300,11 @@ impl Metrics {
         }
         self.bsm_attempted += tally.bsm_attempted;
         self.bsm_delivered += tally.bsm_delivered;
-        let (mut truth, mut known, mut ear_known) = (0, 0, 0);
+        let (mut truth, mut known_now, mut ear_known) = (0, 0, 0);
         for c in &counts {
             truth += c.truth;
-            known += c.known;
+            known_now += c.known_now;
+            self.known += c.known;
             ear_known += c.ear_known;
             self.known_local += c.known_local;
             for (total, add) in self.aoi.iter_mut().zip(&c.aoi) {
@@ -299,12 +312,13 @@ impl Metrics {
             }
         }
         self.truth += truth;
-        self.known += known;
+        self.known_now += known_now;
         self.ear_known += ear_known;
         let mut psi_sum = 0u64;
         for v in input.vehicles {
             let level = usize::from(v.psi.clamp(1, PSI_LEVELS as u8)) - 1;
             self.psi[level] += 1;
+            self.psi_sent[level] += u64::from(v.sent);
             psi_sum += u64::from(v.psi);
         }
         self.ticks += 1;
@@ -320,7 +334,7 @@ impl Metrics {
         self.cpms += input.cpms.len() as u64;
         self.objects += row.objects;
         self.cpm_bytes += row.cpm_bytes;
-        row.detection_ratio = ratio(known, truth).map(summary::round6);
+        row.detection_ratio = ratio(known_now, truth).map(summary::round6);
         row.ear = ratio(ear_known, truth).map(summary::round6);
         row
     }
@@ -484,6 +498,12 @@ impl Metrics {
                     // Newest first: an ego that first appears at age `age` had its newest CPM
                     // report of this road user `age` ticks ago.
                     for &(age, h) in &past {
+                        if age == 0 {
+                            // Delivered this tick: the per-tick reading's knowledge.
+                            for (w, &k) in h.known_of(slot).iter().enumerate() {
+                                b.now[w] = k;
+                            }
+                        }
                         let mut fresh = 0;
                         for (w, &k) in h.known_of(slot).iter().enumerate() {
                             fresh += u64::from((k & !b.cpm[w] & b.near[w]).count_ones());
@@ -501,6 +521,7 @@ impl Metrics {
                         let (mine, cpm) = (own.get(w).copied().unwrap_or(0), b.cpm[w]);
                         c.known_local += u64::from((mine & near).count_ones());
                         c.known += u64::from(((mine | cpm) & near).count_ones());
+                        c.known_now += u64::from(((mine | b.now[w]) & near).count_ones());
                         c.ear_known +=
                             u64::from((((b.heard[w] & heard_counts) | cpm) & near).count_ones());
                     }
@@ -524,6 +545,8 @@ struct Bits {
     cpm: Vec<u64>,
     /// Egos that heard from it (BSM or CPM) within the window.
     heard: Vec<u64>,
+    /// Egos that received a CPM reporting it this tick.
+    now: Vec<u64>,
 }
 
 impl Bits {
@@ -532,11 +555,17 @@ impl Bits {
             near: vec![0; words],
             cpm: vec![0; words],
             heard: vec![0; words],
+            now: vec![0; words],
         }
     }
 
     fn clear(&mut self) {
-        for row in [&mut self.near, &mut self.cpm, &mut self.heard] {
+        for row in [
+            &mut self.near,
+            &mut self.cpm,
+            &mut self.heard,
+            &mut self.now,
+        ] {
             row.fill(0);
         }
     }

@@ -51,8 +51,12 @@ pub struct MetricsSummary {
     pub vehicle_seconds: f64,
     /// Mean connected vehicles present per tick.
     pub mean_connected: f64,
-    /// Detection ratio (own cameras or CPMs within W).
+    /// Detection ratio, the paper's reading (own cameras or a CPM delivered this tick; no
+    /// memory).
     pub detection_ratio: Option<f64>,
+    /// Detection ratio with memory: own cameras this tick or a CPM received within the last
+    /// `window_ticks` (W = 10: what a receiver that keeps tracks for 1 s knows).
+    pub detection_ratio_tracked: Option<f64>,
     /// Detection ratio from the own cameras alone.
     pub detection_ratio_local: Option<f64>,
     /// CPM packet reception ratio within the PRR range.
@@ -79,6 +83,10 @@ pub struct MetricsSummary {
     pub ear: Option<f64>,
     /// Share of vehicle-ticks at ψ = 1 … 5.
     pub psi_distribution: [f64; PSI_LEVELS],
+    /// Share of vehicle-ticks that sent a CPM (for `drl`: the share of Transmit decisions).
+    pub transmit_share: Option<f64>,
+    /// The same per network-load level ψ 1–5 (`null` for a level never seen).
+    pub transmit_share_by_psi: [Option<f64>; PSI_LEVELS],
     /// Age of information of objects known from CPMs.
     pub aoi: AgeOfInformation,
 }
@@ -98,7 +106,7 @@ fn quantile_ticks(hist: &[u64], q: f64) -> Option<usize> {
 }
 
 pub(super) fn summarise(m: &Metrics) -> MetricsSummary {
-    let vehicle_seconds = m.vehicle_ticks as f64 * 0.1;
+    let vehicle_seconds = m.vehicle_ticks as f64 * crate::TICK_S;
     let per_vehicle_s =
         |n: u64| (vehicle_seconds > 0.0).then(|| round6(n as f64 / vehicle_seconds));
     let bin_m = f64::from(m.config.prr_bin_m);
@@ -130,11 +138,20 @@ pub(super) fn summarise(m: &Metrics) -> MetricsSummary {
     for (share, &n) in psi_distribution.iter_mut().zip(&m.psi) {
         *share = ratio(n, psi_total).map_or(0.0, round6);
     }
+    let mut transmit_share_by_psi = [None; PSI_LEVELS];
+    for ((share, &sent), &n) in transmit_share_by_psi
+        .iter_mut()
+        .zip(&m.psi_sent)
+        .zip(&m.psi)
+    {
+        *share = round6_opt(ratio(sent, n));
+    }
     MetricsSummary {
         ticks: m.ticks,
         vehicle_seconds: round6(vehicle_seconds),
         mean_connected: ratio(m.vehicle_ticks, m.ticks).map_or(0.0, round6),
-        detection_ratio: round6_opt(ratio(m.known, m.truth)),
+        detection_ratio: round6_opt(ratio(m.known_now, m.truth)),
+        detection_ratio_tracked: round6_opt(ratio(m.known, m.truth)),
         detection_ratio_local: round6_opt(ratio(m.known_local, m.truth)),
         packet_reception_ratio: round6_opt(ratio(delivered, attempted)),
         prr_by_distance,
@@ -149,6 +166,8 @@ pub(super) fn summarise(m: &Metrics) -> MetricsSummary {
         channel_load_max: round6(m.channel_load_max),
         ear: round6_opt(ratio(m.ear_known, m.truth)),
         psi_distribution,
+        transmit_share: round6_opt(ratio(m.psi_sent.iter().sum(), psi_total)),
+        transmit_share_by_psi,
         aoi: AgeOfInformation {
             samples,
             mean_ms: ratio(age_sum * 100, samples).map(round6),

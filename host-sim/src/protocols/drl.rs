@@ -6,7 +6,7 @@
 
 use civs_firmware::config::ObuConfig;
 use civs_firmware::messages::Cpm;
-use civs_firmware::policy::{Decision, TickInputs};
+use civs_firmware::policy::Decision;
 use civs_firmware::qnet::Plan;
 
 use super::{ObuView, Protocol, ProtocolError};
@@ -53,13 +53,6 @@ impl<'a> Drl<'a> {
 
 impl Protocol for Drl<'_> {
     fn decide(&mut self, view: &ObuView<'_>) -> Option<Cpm> {
-        let inputs = TickInputs {
-            tick: view.tick,
-            ego: view.own,
-            detections: view.detections,
-            bsms: view.received_bsms,
-            cpms: view.received_cpms,
-        };
-        self.decision.tick(&inputs).cpm
+        self.decision.tick(&view.tick_inputs()).cpm
     }
 }

@@ -13,16 +13,18 @@
 
 pub mod drl;
 pub mod etsi;
+pub mod learner;
+pub mod novelty;
 pub mod periodic;
+pub mod random;
 
 use civs_firmware::config::MAX_OBJECTS;
 use civs_firmware::messages::{Bsm, Cpm, ObjectList, PerceivedObject};
 use serde::{Deserialize, Serialize};
 
-/// Ticks per second at the paper's 100 ms tick.
-pub const TICKS_PER_S: u32 = 10;
-/// Tick length, milliseconds.
-pub const TICK_MS: u32 = 100;
+pub use civs_firmware::config::TICK_MS;
+/// Ticks per second.
+pub const TICKS_PER_S: u32 = 1000 / TICK_MS;
 
 /// Everything a connected vehicle's OBU knows at one tick.
 #[derive(Clone, Copy, Debug)]
@@ -38,6 +40,19 @@ pub struct ObuView<'a> {
     pub received_bsms: &'a [Bsm],
     /// CPMs it received during the previous tick.
     pub received_cpms: &'a [Cpm],
+}
+
+impl ObuView<'_> {
+    /// The same inputs as the firmware's decision takes them.
+    pub fn tick_inputs(&self) -> civs_firmware::policy::TickInputs<'_> {
+        civs_firmware::policy::TickInputs {
+            tick: self.tick,
+            ego: self.own,
+            detections: self.detections,
+            bsms: self.received_bsms,
+            cpms: self.received_cpms,
+        }
+    }
 }
 
 /// A CPM protocol, one instance per connected vehicle (it keeps that vehicle's memory).
@@ -65,6 +80,12 @@ pub enum ProtocolKind {
     EtsiLookahead,
     /// The firmware's DQN decision with the model blob given by `--model`.
     Drl,
+    /// A reference: every perceived object, on a seeded random share of ticks
+    /// (`[random] transmit_share`), to tell a learned policy from random thinning.
+    Random,
+    /// A reference hand rule: transmit only when some detected object is not within
+    /// `[novelty] radius_m` (2 m) of an object reported in the CPMs received the tick before.
+    Novelty,
 }
 
 impl ProtocolKind {
@@ -75,6 +96,8 @@ impl ProtocolKind {
             ProtocolKind::Etsi => "etsi",
             ProtocolKind::EtsiLookahead => "etsi-lookahead",
             ProtocolKind::Drl => "drl",
+            ProtocolKind::Random => "random",
+            ProtocolKind::Novelty => "novelty",
         }
     }
 }

@@ -5,8 +5,13 @@ use civs_firmware::config::ObuConfig;
 use crate::config::RunConfig;
 use crate::protocols::drl::{Drl, Model};
 use crate::protocols::etsi::Etsi;
+use crate::protocols::learner::Learner;
+use crate::protocols::novelty::{Novelty, NoveltyConfig};
 use crate::protocols::periodic::Periodic;
+use crate::protocols::random::{RandomConfig, RandomShare};
 use crate::protocols::{Protocol, ProtocolError, ProtocolKind};
+
+use super::Brain;
 
 /// Builds one vehicle's protocol instance.
 #[derive(Clone)]
@@ -17,6 +22,12 @@ pub enum ProtocolFactory<'a> {
     Etsi(Box<Etsi>),
     /// The firmware's DQN on a validated model.
     Drl(ObuConfig, Box<Model<'a>>),
+    /// Random thinning with the run's seed.
+    Random(RandomConfig, u64),
+    /// The novelty hand rule.
+    Novelty(NoveltyConfig),
+    /// Training: every vehicle's action comes from the learner ([`super::Simulation::step_with`]).
+    Learner(ObuConfig),
 }
 
 impl<'a> ProtocolFactory<'a> {
@@ -36,14 +47,22 @@ impl<'a> ProtocolFactory<'a> {
             ProtocolKind::Drl => {
                 ProtocolFactory::Drl(obu, Box::new(model.ok_or(ProtocolError::MissingModel)?))
             }
+            ProtocolKind::Random => ProtocolFactory::Random(config.random, config.seed),
+            ProtocolKind::Novelty => ProtocolFactory::Novelty(config.novelty),
         })
     }
 
-    pub(super) fn make(&self) -> Box<dyn Protocol + 'a> {
-        match self {
+    pub(super) fn make(&self, station: u32) -> Brain<'a> {
+        let protocol: Box<dyn Protocol + 'a> = match self {
+            ProtocolFactory::Learner(obu) => return Brain::Learner(Learner::new(*obu)),
+            ProtocolFactory::Random(config, seed) => {
+                Box::new(RandomShare::new(*config, *seed, station))
+            }
+            ProtocolFactory::Novelty(config) => Box::new(Novelty::new(*config)),
             ProtocolFactory::Periodic => Box::new(Periodic::new()),
             ProtocolFactory::Etsi(fresh) => Box::new(fresh.as_ref().clone()),
             ProtocolFactory::Drl(obu, model) => Box::new(Drl::new(*obu, **model)),
-        }
+        };
+        Brain::Protocol(protocol)
     }
 }

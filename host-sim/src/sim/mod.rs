@@ -13,11 +13,13 @@
 
 mod factory;
 mod output;
+pub mod reward;
 mod run;
 mod scenario;
 
 pub use factory::ProtocolFactory;
 pub use output::{write_outputs, OutputError, RunReport};
+pub use reward::RewardConfig;
 pub use run::{run, run_in_world, RunResult};
 pub use scenario::{build_world, World};
 
@@ -26,12 +28,15 @@ use std::time::{Duration, Instant};
 use civs_firmware::config::{ObuConfig, MAX_OBJECTS};
 use civs_firmware::congestion;
 use civs_firmware::messages::{Bsm, Cpm};
+use civs_firmware::policy::Action;
+use civs_model::env::{Agent as Learning, Feedback, Observation};
 use rayon::prelude::*;
 
 use crate::channel::{Channel, MessageKind, Station, TickOutcome, Transmission};
 use crate::config::RunConfig;
 use crate::metrics::ids::IdMap;
 use crate::metrics::{MessageReceptions, Metrics, SentCpm, TickInput, TickRow, VehicleTick};
+use crate::protocols::learner::Learner;
 use crate::protocols::{ObuView, Protocol, ProtocolError};
 use crate::sensors::{sensing_rng, CameraConfig, Detection, SensingWorld, Truth};
 use crate::world::{Agent, AgentKind, Map, TrafficError, TrafficSource};
@@ -67,12 +72,46 @@ pub enum SimError {
     /// The channel refused its configuration.
     #[error("{0}")]
     Channel(String),
+    /// Vehicles are learners but the tick was stepped without a learner to act for them.
+    #[error(
+        "the vehicles wait for a learner's actions: step with Simulation::step_with(Some(agent))"
+    )]
+    NoLearner,
+    /// The learner answered with a different number of actions than vehicles observed.
+    #[error("the learner gave {given} actions for {observed} observed vehicles at tick {tick}")]
+    Actions {
+        /// The tick.
+        tick: u32,
+        /// Observations handed over.
+        observed: usize,
+        /// Actions returned.
+        given: usize,
+    },
+}
+
+/// What decides a vehicle's CPM: a protocol, or (in training) the learner through its OBU state.
+pub(crate) enum Brain<'a> {
+    /// A protocol deciding on its own.
+    Protocol(Box<dyn Protocol + 'a>),
+    /// The learner's action on the firmware's state.
+    Learner(Learner),
+}
+
+impl Brain<'_> {
+    fn reads_received_messages(&self) -> bool {
+        match self {
+            Brain::Protocol(p) => p.reads_received_messages(),
+            Brain::Learner(_) => true,
+        }
+    }
 }
 
 /// One connected vehicle's state between ticks.
 struct Vehicle<'a> {
     id: u32,
-    protocol: Box<dyn Protocol + 'a>,
+    brain: Brain<'a>,
+    /// The last tick its cameras detected each road user (for the reward's φ; training only).
+    last_detected: reward::LastDetected,
     /// Messages delivered to it last tick (filled only if the protocol reads them).
     bsms: Vec<Bsm>,
     cpms: Vec<Cpm>,
@@ -105,6 +144,8 @@ struct Back<'a> {
     metrics: Metrics,
     /// The channel's outcome of the tick, kept to reuse its allocations.
     channel_outcome: TickOutcome,
+    /// The reward's weights, when a learner is trained.
+    reward: Option<RewardConfig>,
 }
 
 /// The traffic source and the cameras: everything a tick needs before the protocols decide.
@@ -126,7 +167,7 @@ impl Front<'_> {
     /// Tick `t`'s traffic step and cameras; `Ok(None)` when the traffic source ended.
     fn sense(&mut self, t: u32, stages: &mut StageTimes) -> Result<Option<Sensed>, SimError> {
         let mut clock = Instant::now();
-        let agents: Vec<Agent> = match self.traffic.step(0.1) {
+        let agents: Vec<Agent> = match self.traffic.step(crate::TICK_S as f32) {
             Ok(agents) => agents.to_vec(),
             Err(TrafficError::Ended { .. }) => return Ok(None),
             Err(source) => return Err(SimError::Traffic { tick: t, source }),
@@ -194,10 +235,12 @@ struct Decided {
     detections: Vec<Detection>,
     cpm: Option<Cpm>,
     psi: u8,
+    /// The learner's action, for a learner's vehicle.
+    action: Option<Action>,
 }
 
 /// This tick's messages: what goes on the channel, and the CPMs as the metrics count them.
-struct Outgoing {
+pub(crate) struct Outgoing {
     tx: Vec<Transmission>,
     /// Per transmission: the index of its CPM in `cpms` (`None` for BSMs).
     tx_cpm: Vec<Option<usize>>,
@@ -231,12 +274,20 @@ impl<'a> Simulation<'a> {
                 vehicles: Vec::new(),
                 metrics: Metrics::new(config.metrics),
                 channel_outcome: TickOutcome::default(),
+                reward: None,
             },
             tick: 0,
             ticks: config.ticks(),
             stages: StageTimes::default(),
             ahead: None,
         })
+    }
+
+    /// Compute every Transmit's reward with `reward` and hand it to the learner
+    /// ([`Simulation::step_with`]).
+    pub fn with_rewards(mut self, reward: RewardConfig) -> Self {
+        self.back.reward = Some(reward);
+        self
     }
 
     /// The traffic source's description.
@@ -259,8 +310,19 @@ impl<'a> Simulation<'a> {
         self.tick
     }
 
-    /// Simulate one tick. `Ok(None)` when the traffic source ended (end of an FCD trace).
+    /// Simulate one tick with the vehicles' own protocols. `Ok(None)` when the traffic source
+    /// ended (end of an FCD trace).
     pub fn step(&mut self) -> Result<Option<TickRow>, SimError> {
+        self.step_with(None)
+    }
+
+    /// Simulate one tick; vehicles built as learners ([`ProtocolFactory::Learner`]) take their
+    /// actions from `learning`, which then receives their rewards. The one tick function of the
+    /// workspace: `civs simulate` calls it without a learner, training with one.
+    pub fn step_with(
+        &mut self,
+        learning: Option<&mut (dyn Learning + '_)>,
+    ) -> Result<Option<TickRow>, SimError> {
         let t = self.tick;
         let sensed = match self.ahead.take() {
             Some(ahead) => ahead?,
@@ -275,14 +337,16 @@ impl<'a> Simulation<'a> {
         let (mut row, mut back_stages) = (None, StageTimes::default());
         let mut ahead_stages = StageTimes::default();
         let ahead = rayon::in_place_scope(|scope| {
-            scope.spawn(|_| row = Some(back.tick(t, &agents, detections, &mut back_stages)));
+            scope.spawn(|_| {
+                row = Some(back.tick(t, &agents, detections, &mut back_stages, learning))
+            });
             more.then(|| front.sense(t + 1, &mut ahead_stages))
         });
         self.stages += back_stages;
         self.stages += ahead_stages;
         self.ahead = ahead;
         self.tick += 1;
-        Ok(row)
+        row.transpose()
     }
 }
 
@@ -295,14 +359,16 @@ impl<'a> Back<'a> {
         agents: &[Agent],
         detections: Vec<Vec<Detection>>,
         stages: &mut StageTimes,
-    ) -> TickRow {
+        learning: Option<&mut (dyn Learning + '_)>,
+    ) -> Result<TickRow, SimError> {
+        let mut learning = learning;
         let mut clock = Instant::now();
         let connected: Vec<&Agent> = agents
             .iter()
             .filter(|a| a.kind == AgentKind::ConnectedCar)
             .collect();
         self.align_vehicles(&connected);
-        let decided = self.decide_all(t, &connected, detections);
+        let decided = self.decide_all(t, &connected, detections, learning.as_deref_mut())?;
         stages.protocols += lap(&mut clock);
 
         let outgoing = self.transmissions(&connected, &decided);
@@ -339,24 +405,124 @@ impl<'a> Back<'a> {
             stations: &station_ids,
             channel_load: outcome.mean_load,
         });
+        if let (Some(learning), Some(cfg)) = (learning, self.reward) {
+            let feedback = self.feedback(&cfg, t, &decided, &vehicle_ticks, &outgoing);
+            learning.feedback(t, &feedback);
+        }
         stages.metrics += lap(&mut clock);
-        row
+        Ok(row)
     }
 
-    /// Every connected vehicle's protocol decision on what its OBU knows, in parallel.
+    /// The learners' rewards of tick `t`, one per vehicle that took a learner's action, in
+    /// vehicle order (the order of the tick's observations).
+    fn feedback(
+        &mut self,
+        cfg: &RewardConfig,
+        t: u32,
+        decided: &[Decided],
+        vehicle_ticks: &[VehicleTick],
+        outgoing: &Outgoing,
+    ) -> Vec<Feedback> {
+        let mut memories: Vec<&mut reward::LastDetected> = self
+            .vehicles
+            .iter_mut()
+            .map(|v| &mut v.last_detected)
+            .collect();
+        reward::note_detections(cfg, t, vehicle_ticks, &mut memories);
+        let memories: Vec<&reward::LastDetected> =
+            self.vehicles.iter().map(|v| &v.last_detected).collect();
+        let rewards = reward::rewards(
+            cfg,
+            t,
+            vehicle_ticks,
+            &memories,
+            outgoing,
+            &self.channel_outcome,
+        );
+        (decided.iter().zip(vehicle_ticks).zip(rewards))
+            .filter_map(|((d, v), reward)| {
+                d.action.map(|action| Feedback {
+                    vehicle: v.id,
+                    action,
+                    reward,
+                })
+            })
+            .collect()
+    }
+
+    /// Every connected vehicle's decision on what its OBU knows, in parallel: a protocol decides
+    /// at once; a learner's vehicle hands its state to `learning`, which chooses every learner's
+    /// action in one call, and then sends the firmware's CPM on a Transmit.
     fn decide_all(
         &mut self,
         t: u32,
         connected: &[&Agent],
         sensed: Vec<Vec<Detection>>,
-    ) -> Vec<Decided> {
+        learning: Option<&mut (dyn Learning + '_)>,
+    ) -> Result<Vec<Decided>, SimError> {
         let obu = &self.obu;
-        self.vehicles
+        let mut decided: Vec<(Decided, Option<Observation>)> = self
+            .vehicles
             .par_iter_mut()
             .zip(connected.par_iter())
             .zip(sensed)
             .map(|((vehicle, ego), detections)| {
                 let objects: Vec<_> = detections.iter().map(|d| d.object).collect();
+                let psi = psi_level(obu, vehicle.received_bits);
+                let (cpm, observed) = match &mut vehicle.brain {
+                    Brain::Protocol(p) => {
+                        let view = ObuView {
+                            tick: t,
+                            own: own_bsm(ego, t),
+                            detections: &objects,
+                            received_bsms: &vehicle.bsms,
+                            received_cpms: &vehicle.cpms,
+                        };
+                        (p.decide(&view), None)
+                    }
+                    Brain::Learner(l) => {
+                        let view = ObuView {
+                            tick: t,
+                            own: own_bsm(ego, t),
+                            detections: &objects,
+                            received_bsms: &vehicle.bsms,
+                            received_cpms: &vehicle.cpms,
+                        };
+                        let state = l.observe(&view);
+                        (
+                            None,
+                            Some(Observation {
+                                vehicle: ego.id,
+                                state,
+                            }),
+                        )
+                    }
+                };
+                let d = Decided {
+                    detections,
+                    cpm,
+                    psi,
+                    action: None,
+                };
+                (d, observed)
+            })
+            .collect();
+        let observations: Vec<Observation> = decided.iter().filter_map(|(_, o)| *o).collect();
+        if !observations.is_empty() {
+            let learning = learning.ok_or(SimError::NoLearner)?;
+            let mut actions = Vec::with_capacity(observations.len());
+            learning.act(t, &observations, &mut actions);
+            if actions.len() != observations.len() {
+                return Err(SimError::Actions {
+                    tick: t,
+                    observed: observations.len(),
+                    given: actions.len(),
+                });
+            }
+            let learners = (decided.iter_mut().zip(&self.vehicles).zip(connected))
+                .filter(|(((_, o), _), _)| o.is_some());
+            for ((((d, _), vehicle), ego), &action) in learners.zip(&actions) {
+                let objects: Vec<_> = d.detections.iter().map(|d| d.object).collect();
                 let view = ObuView {
                     tick: t,
                     own: own_bsm(ego, t),
@@ -364,15 +530,11 @@ impl<'a> Back<'a> {
                     received_bsms: &vehicle.bsms,
                     received_cpms: &vehicle.cpms,
                 };
-                let cpm = vehicle.protocol.decide(&view);
-                let psi = psi_level(obu, vehicle.received_bits);
-                Decided {
-                    detections,
-                    cpm,
-                    psi,
-                }
-            })
-            .collect()
+                d.cpm = Learner::act(&view, action);
+                d.action = Some(action);
+            }
+        }
+        Ok(decided.into_iter().map(|(d, _)| d).collect())
     }
 
     /// Every connected vehicle's BSM, then its CPM if it sends one, in vehicle order.
@@ -434,7 +596,7 @@ impl<'a> Back<'a> {
         }
         let reads: Vec<bool> = vehicles
             .iter()
-            .map(|v| v.protocol.reads_received_messages())
+            .map(|v| v.brain.reads_received_messages())
             .collect();
         if !reads.iter().any(|&r| r) {
             return;
@@ -473,7 +635,8 @@ impl<'a> Back<'a> {
         for a in connected {
             let vehicle = previous.remove(&a.id).unwrap_or_else(|| Vehicle {
                 id: a.id,
-                protocol: self.factory.make(),
+                brain: self.factory.make(a.id),
+                last_detected: reward::LastDetected::default(),
                 bsms: Vec::new(),
                 cpms: Vec::new(),
                 received_bits: 0,
@@ -499,6 +662,7 @@ fn vehicle_ticks(connected: &[&Agent], decided: &[Decided]) -> Vec<VehicleTick> 
                 })
                 .collect(),
             psi: d.psi,
+            sent: d.cpm.is_some(),
         })
         .collect()
 }

@@ -67,7 +67,7 @@ pub fn run_in_world(
         traffic: sim.traffic_description(),
         seed: config.seed,
         vehicles: config.vehicles,
-        sim_seconds: output::round6(f64::from(sim.ticks_done()) * 0.1),
+        sim_seconds: output::round6(f64::from(sim.ticks_done()) * crate::TICK_S),
         ended_early,
         metrics: sim.metrics().summary(),
         wall_seconds: output::round6(started.elapsed().as_secs_f64()),

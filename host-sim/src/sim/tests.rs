@@ -74,3 +74,113 @@ fn cpm_objects_map_back_to_the_senders_ground_truth_in_any_order() {
     assert_eq!(truth_of(&cpm(&[3, 1]), &detections), vec![13, 11]);
     assert_eq!(truth_of(&cpm(&[]), &detections), Vec::<u32>::new());
 }
+
+/// A tick of three connected vehicles (stations 0, 1, 2 = ids 10, 11, 12): vehicle 10 sends a
+/// CPM reporting road users 100 and 101, vehicle 12 one reporting 101. Vehicle 10's CPM reaches
+/// 11 (delivered) and 12 (lost); 12's reaches 10 and 11 (both delivered).
+fn reward_tick() -> (Vec<VehicleTick>, Outgoing, TickOutcome) {
+    let vehicle = |id, detected: &[u32], psi| VehicleTick {
+        id,
+        detected: detected.to_vec(),
+        psi,
+        sent: false,
+    };
+    // 11 sees 100 now; 10 and 12 see nothing of interest.
+    let vehicles = vec![
+        vehicle(10, &[], 3),
+        vehicle(11, &[100], 2),
+        vehicle(12, &[], 5),
+    ];
+    let tx = |sender, kind| Transmission {
+        sender,
+        position: (0.0, 0.0),
+        kind,
+        bits: 8,
+    };
+    let cpm = |sender, agents: &[u32]| SentCpm {
+        sender,
+        bytes: 1,
+        objects: agents.len() as u32,
+        agents: agents.to_vec(),
+    };
+    let outgoing = Outgoing {
+        tx: vec![
+            tx(10, MessageKind::Cpm),
+            tx(11, MessageKind::Bsm),
+            tx(12, MessageKind::Cpm),
+        ],
+        tx_cpm: vec![Some(0), None, Some(1)],
+        tx_from: vec![0, 1, 2],
+        cpms: vec![cpm(10, &[100, 101]), cpm(12, &[101])],
+    };
+    let d = crate::channel::Delivery::new;
+    let outcome = TickOutcome {
+        deliveries: vec![
+            d(1, 10.0, true),
+            d(2, 10.0, false),
+            d(0, 10.0, true),
+            d(2, 10.0, true),
+            d(0, 10.0, true),
+            d(1, 10.0, true),
+        ],
+        starts: vec![0, 2, 4, 6],
+        ..TickOutcome::default()
+    };
+    (vehicles, outgoing, outcome)
+}
+
+#[test]
+fn the_reward_is_eq_6_summed_over_objects_and_receivers_that_got_the_cpm() {
+    let (vehicles, outgoing, outcome) = reward_tick();
+    let cfg = RewardConfig {
+        mu_cpm: -0.1,
+        mu_hist: -0.5,
+        mu_netcong: -0.01,
+        window_ticks: 10,
+        scale: 1.0,
+    };
+    let t = 20;
+    let mut memories = vec![reward::LastDetected::default(); 3];
+    // Vehicle 12 saw 101 four ticks ago; vehicle 10 saw 101 eleven ticks ago (beyond W).
+    memories[2].insert(101, 16);
+    memories[0].insert(101, 9);
+    {
+        let mut refs: Vec<&mut reward::LastDetected> = memories.iter_mut().collect();
+        reward::note_detections(&cfg, t, &vehicles, &mut refs);
+    }
+    assert!(
+        !memories[0].contains_key(&101),
+        "a sighting older than W is forgotten"
+    );
+    let refs: Vec<&reward::LastDetected> = memories.iter().collect();
+    let r = reward::rewards(&cfg, t, &vehicles, &refs, &outgoing, &outcome);
+    // Θ(100) = 1, Θ(101) = 2 (both CPMs report it).
+    // Vehicle 10's CPM reaches only 11 (ψ 2): object 100 is seen by 11 now → λ 0, φ 1:
+    //   0 − 0.1·1 − 0.5·1 − 0.01·2 = −0.62; object 101 unseen → λ 1, φ 0: 1 − 0.2 − 0.02 = 0.78.
+    let r10 = -0.62 + 0.78;
+    // Vehicle 12's CPM (object 101) reaches 10 (ψ 3, never saw it within W): 1 − 0.2 − 0.03 = 0.77,
+    // and 11 (ψ 2, never saw it): 1 − 0.2 − 0.02 = 0.78.
+    let r12 = 0.77 + 0.78;
+    assert!((r[0] - r10).abs() < 1e-6, "{r:?}");
+    assert_eq!(r[1], 0.0, "a vehicle that sent no CPM earns 0");
+    assert!((r[2] - r12).abs() < 1e-6, "{r:?}");
+}
+
+#[test]
+fn phi_is_one_over_the_ticks_since_the_receiver_last_saw_the_object() {
+    let (vehicles, outgoing, outcome) = reward_tick();
+    let cfg = RewardConfig {
+        mu_cpm: 0.0,
+        mu_hist: -1.0,
+        mu_netcong: 0.0,
+        window_ticks: 10,
+        scale: 1.0,
+    };
+    let mut memories = vec![reward::LastDetected::default(); 3];
+    // Receiver 10 saw 101 at tick 16: at t = 20, φ = 1/4 for vehicle 12's CPM.
+    memories[0].insert(101, 16);
+    let refs: Vec<&reward::LastDetected> = memories.iter().collect();
+    let r = reward::rewards(&cfg, 20, &vehicles, &refs, &outgoing, &outcome);
+    // 12's CPM: at 10, λ 1 − φ 1/4 = 0.75; at 11, λ 1 (11 never saw 101) = 1.
+    assert!((r[2] - 1.75).abs() < 1e-6, "{r:?}");
+}

@@ -1,0 +1,303 @@
+//! `civs train` (with the `train` feature): the paper's DQN trained on the simulated world.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use civs_model::env::Episode;
+use civs_model::train::{self, DqnConfig, Event, TrainPlan};
+use civs_model::FloatModel;
+use serde::{Deserialize, Serialize};
+
+use crate::config::RunConfig;
+use crate::env::SimEnvironment;
+use crate::sim::RewardConfig;
+
+/// `model/train.toml`: every setting of a training run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainFile {
+    /// The learner.
+    pub dqn: DqnConfig,
+    /// Eq. 6–7's weights.
+    pub reward: RewardConfig,
+    /// The training scenarios.
+    pub data: DataPlan,
+    /// The held-out runs each checkpoint is measured on.
+    pub held_out: HeldOut,
+    /// When to checkpoint.
+    pub checkpoints: Checkpoints,
+    /// What `--quick` changes.
+    pub quick: Quick,
+}
+
+/// The training scenarios: every density × every seed on one map.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataPlan {
+    /// The training map (the paper trains on Map 1, `town01`).
+    pub map: String,
+    /// Connected vehicles of the scenarios.
+    pub densities: Vec<u32>,
+    /// Seeds of the scenarios.
+    pub seeds: Vec<u64>,
+    /// Simulated seconds per scenario.
+    pub duration_s: f64,
+}
+
+/// Held-out runs (another map, seeds the training never used).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeldOut {
+    /// Map (`town02`).
+    pub map: String,
+    /// Densities.
+    pub densities: Vec<u32>,
+    /// Seed.
+    pub seed: u64,
+    /// Simulated seconds.
+    pub duration_s: f64,
+}
+
+/// When to checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Checkpoints {
+    /// A checkpoint after every this many training scenarios.
+    pub every_episodes: usize,
+    /// States from the replay buffer the int8 quantisation is calibrated on.
+    pub calibration_states: usize,
+}
+
+/// `--quick`: a smoke-sized run (minutes) of the same code.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quick {
+    /// Training densities.
+    pub densities: Vec<u32>,
+    /// Training seeds.
+    pub seeds: Vec<u64>,
+    /// Seconds per scenario.
+    pub duration_s: f64,
+    /// Held-out densities.
+    pub held_out_densities: Vec<u32>,
+    /// Held-out seconds.
+    pub held_out_duration_s: f64,
+    /// `dqn.learning_starts`.
+    pub learning_starts: u64,
+    /// `dqn.epsilon_decay_transitions`.
+    pub epsilon_decay_transitions: u64,
+    /// `checkpoints.every_episodes`.
+    pub every_episodes: usize,
+}
+
+impl TrainFile {
+    /// Read and validate a training configuration.
+    pub fn from_file(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read training config {}", path.display()))?;
+        let file: TrainFile =
+            toml::from_str(&text).with_context(|| format!("training config {}", path.display()))?;
+        file.validate()
+            .with_context(|| format!("training config {}", path.display()))?;
+        Ok(file)
+    }
+
+    /// The values' ranges.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        self.dqn.validate().map_err(anyhow::Error::msg)?;
+        self.reward.validate().map_err(anyhow::Error::msg)?;
+        anyhow::ensure!(
+            !self.data.densities.is_empty() && !self.data.seeds.is_empty(),
+            "data.densities and data.seeds: give at least one of each"
+        );
+        anyhow::ensure!(
+            self.data.duration_s >= 0.1 && self.held_out.duration_s >= 0.1,
+            "data.duration_s and held_out.duration_s: at least 0.1 s"
+        );
+        anyhow::ensure!(
+            !self.data.seeds.contains(&self.held_out.seed),
+            "held_out.seed = {} is also a training seed: held-out runs use seeds training never used",
+            self.held_out.seed
+        );
+        Ok(())
+    }
+
+    /// The `--quick` variant of this configuration.
+    pub fn quick(&self) -> TrainFile {
+        let mut f = self.clone();
+        let q = &self.quick;
+        f.data.densities = q.densities.clone();
+        f.data.seeds = q.seeds.clone();
+        f.data.duration_s = q.duration_s;
+        f.held_out.densities = q.held_out_densities.clone();
+        f.held_out.duration_s = q.held_out_duration_s;
+        f.dqn.learning_starts = q.learning_starts;
+        f.dqn.epsilon_decay_transitions = q.epsilon_decay_transitions;
+        f.checkpoints.every_episodes = q.every_episodes;
+        f
+    }
+
+    /// The episodes: seeds outer, densities inner, so every checkpoint has seen every density.
+    pub fn plan(&self) -> TrainPlan {
+        let episodes = (self.data.seeds.iter())
+            .flat_map(|&seed| {
+                self.data.densities.iter().map(move |&vehicles| Episode {
+                    map: self.data.map.clone(),
+                    vehicles,
+                    seed,
+                    duration_s: self.data.duration_s,
+                })
+            })
+            .collect();
+        let held_out = (self.held_out.densities.iter())
+            .map(|&vehicles| Episode {
+                map: self.held_out.map.clone(),
+                vehicles,
+                seed: self.held_out.seed,
+                duration_s: self.held_out.duration_s,
+            })
+            .collect();
+        TrainPlan {
+            episodes,
+            held_out,
+            checkpoint_every_episodes: self.checkpoints.every_episodes,
+            calibration_states: self.checkpoints.calibration_states,
+        }
+    }
+}
+
+/// `civs train`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainArgs {
+    /// Training configuration (TOML; the shipped one is `model/train.toml`, every key documented).
+    #[arg(long, value_name = "FILE", default_value = "model/train.toml")]
+    pub config: PathBuf,
+    /// Output directory: checkpoints, learning curve, final weights, blob and ONNX.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// A run of minutes instead of the full training (the config's `[quick]` section).
+    #[arg(long)]
+    pub quick: bool,
+    /// Continue from DIR's last checkpoint (same configuration).
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Run `civs train`.
+pub fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
+    let file = TrainFile::from_file(&args.config)?;
+    let file = if args.quick { file.quick() } else { file };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let used = args.out.join("train.toml");
+    if args.resume {
+        let before = std::fs::read_to_string(&used).with_context(|| {
+            format!(
+                "--resume: {} has no train.toml of an earlier run",
+                args.out.display()
+            )
+        })?;
+        let before: TrainFile =
+            toml::from_str(&before).with_context(|| format!("{}", used.display()))?;
+        anyhow::ensure!(
+            before == file,
+            "--resume: {} was trained with another configuration; resume with the same --config (and --quick)",
+            args.out.display()
+        );
+    } else {
+        std::fs::write(&used, toml::to_string_pretty(&file)?)
+            .with_context(|| format!("cannot write {}", used.display()))?;
+    }
+    let plan = file.plan();
+    let mut env = SimEnvironment {
+        base: RunConfig::default(),
+        reward: file.reward,
+    };
+    let initial = FloatModel::random(file.dqn.seed);
+    let total_ticks: u64 = plan
+        .episodes
+        .iter()
+        .map(|e| (e.duration_s * 10.0 + 1e-6).floor() as u64)
+        .sum();
+    let bar = if args.quiet || !std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(total_ticks)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} ticks ({eta}) {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let started = Instant::now();
+    let mut done_before = 0u64;
+    let mut episode_ticks = (usize::MAX, 0u64);
+    let ticks_of: Vec<u64> = plan
+        .episodes
+        .iter()
+        .map(|e| (e.duration_s * 10.0 + 1e-6).floor() as u64)
+        .collect();
+    let progress = train::train(
+        &mut env,
+        &file.dqn,
+        &plan,
+        &args.out,
+        &initial,
+        args.resume,
+        &mut |event| match event {
+            Event::Tick {
+                episode,
+                label,
+                tick,
+                stats,
+                epsilon,
+                ..
+            } => {
+                if episode_ticks.0 != episode {
+                    done_before = ticks_of.iter().take(episode).sum();
+                    episode_ticks = (episode, 0);
+                }
+                bar.set_position(done_before + u64::from(tick));
+                bar.set_message(format!(
+                    "{label} | step {} | ε {epsilon:.3} | loss {:.4} | reward {:.3} | transmit {:.2}",
+                    stats.steps, stats.loss, stats.reward, stats.transmit_share
+                ));
+            }
+            Event::Checkpoint(row) => {
+                let f = &row.figures;
+                let show = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.3}"));
+                bar.println(format!(
+                    "checkpoint {:>3} after {:>3} episodes, {:>7.0} s, {:>6} steps: {} detection {} PRR {} objects/veh/s {} transmit {}",
+                    row.checkpoint,
+                    row.episodes,
+                    row.train_seconds,
+                    row.steps,
+                    row.episode,
+                    show(f.detection_ratio),
+                    show(f.packet_reception_ratio),
+                    show(f.objects_per_vehicle_per_s),
+                    show(f.transmit_share),
+                ));
+            }
+        },
+    )?;
+    bar.finish_and_clear();
+    eprintln!(
+        "civs train: {} episodes, {} gradient steps, {} transitions in {:.0} s of training ({:.0} s wall with the held-out runs) on {}; wrote {}",
+        progress.episodes_done,
+        progress.steps,
+        progress.transitions,
+        progress.train_seconds,
+        started.elapsed().as_secs_f64(),
+        crate::cli::machine_description(),
+        args.out.display()
+    );
+    Ok(())
+}
