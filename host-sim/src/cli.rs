@@ -40,6 +40,11 @@ pub enum Command {
     /// town02 runs, final weights, int8 blob and ONNX (needs a build with `--features train`).
     #[cfg(feature = "train")]
     Train(crate::train_cmd::TrainArgs),
+    /// Check that the firmware computes what was trained: tract-onnx runs the float ONNX on
+    /// states recorded on town02, against the firmware's f32 and int8 paths; prints one table,
+    /// fails when a bound fails (needs `--features train`).
+    #[cfg(feature = "train")]
+    Verify(crate::train_cmd::VerifyArgs),
 }
 
 /// The keys of a run, each overriding the `--config` file (and the file the defaults).
@@ -182,6 +187,8 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
         Command::Plot(args) => crate::plot::plot(&args.runs, &args.out),
         #[cfg(feature = "train")]
         Command::Train(args) => crate::train_cmd::train_command(&args),
+        #[cfg(feature = "train")]
+        Command::Verify(args) => crate::train_cmd::verify_command(&args),
         Command::Defaults => {
             print_out(&format!(
                 "{DEFAULTS_HEADER}{}",

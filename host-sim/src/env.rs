@@ -107,3 +107,52 @@ fn figures(m: &MetricsSummary) -> EpisodeFigures {
         transmit_share: m.transmit_share,
     }
 }
+
+/// An agent that decides as the `drl` protocol does — the firmware's int8 network on the state
+/// the firmware built — and keeps every state it was handed: the states `civs verify` checks.
+pub struct RecordingAgent<'a> {
+    plan: civs_firmware::qnet::Plan<'a>,
+    arena: Box<civs_firmware::qnet::Arena>,
+    /// The states recorded, in order.
+    pub states: Vec<civs_firmware::window::CompactState>,
+}
+
+impl<'a> RecordingAgent<'a> {
+    /// An agent deciding with `blob` (validated by the firmware).
+    pub fn new(blob: &'a [u8]) -> anyhow::Result<Self> {
+        let plan = civs_firmware::qnet::Plan::from_blob(blob)
+            .map_err(|e| anyhow::anyhow!("the firmware refuses the model blob: {e}"))?;
+        Ok(RecordingAgent {
+            plan,
+            arena: Box::new(civs_firmware::qnet::Arena::new()),
+            states: Vec::new(),
+        })
+    }
+}
+
+impl Agent for RecordingAgent<'_> {
+    fn act(
+        &mut self,
+        _tick: u32,
+        observations: &[civs_model::env::Observation],
+        actions: &mut Vec<civs_firmware::policy::Action>,
+    ) {
+        actions.clear();
+        let mut input = [0.0f32; civs_firmware::config::INPUT_LEN];
+        for o in observations {
+            // The firmware decodes what it encoded; a refusal would be a firmware bug, and
+            // leaves a Discard.
+            match civs_firmware::window::StateWindow::from_compact(&o.state) {
+                Ok(w) => {
+                    w.write_input(&mut input);
+                    let q = self.plan.forward_i8(&input, &mut self.arena);
+                    actions.push(civs_firmware::policy::decide(&q));
+                }
+                Err(_) => actions.push(civs_firmware::policy::Action::Discard),
+            }
+            self.states.push(o.state);
+        }
+    }
+
+    fn feedback(&mut self, _tick: u32, _feedback: &[civs_model::env::Feedback]) {}
+}

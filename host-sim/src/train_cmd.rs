@@ -301,3 +301,90 @@ pub fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
     );
     Ok(())
 }
+
+/// `civs verify`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct VerifyArgs {
+    /// A trained model's folder: `model.onnx` (float) and `model.blob` (int8 with its f32 section).
+    #[arg(long, value_name = "DIR")]
+    pub model: PathBuf,
+    /// Simulated seconds per density of the recording (town02 at 50, 100, 150 and 200 vehicles;
+    /// 2 s gives 10,000 states).
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+    /// Seed of the recording runs (one training never used).
+    #[arg(long, default_value_t = 2001)]
+    pub seed: u64,
+    /// Also write the table as JSON here.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+/// Run `civs verify`: exit non-zero (an error) when a bound fails.
+pub fn verify_command(args: &VerifyArgs) -> anyhow::Result<()> {
+    use civs_model::env::Environment as _;
+    let onnx = args.model.join("model.onnx");
+    let blob_path = args.model.join("model.blob");
+    let blob = std::fs::read(&blob_path).with_context(|| {
+        format!(
+            "cannot read {} (train first: civs train)",
+            blob_path.display()
+        )
+    })?;
+    let mut env = SimEnvironment {
+        base: RunConfig::default(),
+        reward: RewardConfig::default(),
+    };
+    let mut recorder = crate::env::RecordingAgent::new(&blob)?;
+    for vehicles in [50, 100, 150, 200] {
+        let episode = Episode {
+            map: "town02".into(),
+            vehicles,
+            seed: args.seed,
+            duration_s: args.seconds,
+        };
+        env.run_episode(&episode, &mut recorder, &mut |_, _| {})?;
+    }
+    let mut states = Vec::with_capacity(recorder.states.len());
+    for s in &recorder.states {
+        let mut t = [0.0f32; civs_firmware::config::INPUT_LEN];
+        civs_model::train::replay::expand(s, &mut t)?;
+        states.push(t);
+    }
+    let r = civs_model::verify::verify(&onnx, &blob, &states)?;
+    let verdict = |ok: bool| if ok { "pass" } else { "FAIL" };
+    println!("civs verify: {} states recorded on town02 at 50/100/150/200 vehicles (seed {}), tract-onnx {}", r.states, args.seed, r.tract);
+    println!("| check | bound | measured | verdict |");
+    println!("|---|---|---|---|");
+    println!(
+        "| f32 path vs tract, max abs(Q) error / max(1, abs(Q)) | <= {:e} | {:.3e} (max abs {:.3e}) | {} |",
+        civs_model::verify::F32_BOUND,
+        r.f32_max_rel_error,
+        r.f32_max_abs_error,
+        verdict(r.f32_max_rel_error <= civs_model::verify::F32_BOUND)
+    );
+    println!(
+        "| f32 path decides as tract | (reported) | {:.4} | - |",
+        r.f32_agreement
+    );
+    println!(
+        "| int8 path decides as tract | >= {:.2} | {:.4} | {} |",
+        civs_model::verify::MIN_AGREEMENT,
+        r.int8_agreement,
+        verdict(r.int8_agreement >= civs_model::verify::MIN_AGREEMENT)
+    );
+    println!(
+        "| int8 Q error / Q range ({:.3}) | (reported) | max {:.4}, mean {:.5} | - |",
+        r.q_range, r.int8_max_rel_error, r.int8_mean_rel_error
+    );
+    println!(
+        "| tract's Transmit share | (reported) | {:.3} | - |",
+        r.transmit_share
+    );
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&r)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    anyhow::ensure!(r.passes(), "a bound failed (table above)");
+    Ok(())
+}

@@ -56,7 +56,7 @@ impl Report {
 }
 
 /// A runnable float ONNX model with input `[1, 14, 10, 15]`.
-pub type Runnable = TypedRunnableModel;
+pub type Runnable = std::sync::Arc<TypedRunnableModel>;
 
 /// Load `onnx` with tract.
 pub fn load(onnx: &Path) -> anyhow::Result<Runnable> {

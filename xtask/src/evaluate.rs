@@ -5,9 +5,10 @@
 //! each density with `civs plot`, and writes `summary.csv`, `summary.json` and `SUMMARY.md` (with
 //! the machine it ran on) into the output directory (default `runs/evaluate`).
 //!
-//! The `drl` protocol joins the grid once a trained model blob exists (`--model FILE`); a blob of
-//! random weights is never used for results, so without `--model` the grid has the paper's
-//! baseline and the two ETSI variants only.
+//! The `drl` protocol runs the shipped trained model (`model/artifacts/model.blob`, or `--model
+//! FILE`); beside it `random` transmits at drl's measured Transmit share of the same density (the
+//! reference a learned policy must beat), and `novelty` is the 2 m hand rule. Several seeds
+//! (`--seeds`) are averaged; each run's figures stay in its folder.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -20,15 +21,17 @@ struct Plan {
     out: PathBuf,
     densities: Vec<u32>,
     duration_s: u32,
-    seed: u64,
+    seeds: Vec<u64>,
     model: Option<PathBuf>,
 }
 
 const USAGE: &str =
-    "usage: cargo xtask evaluate [--out DIR] [--quick] [--seed N] [--model BLOB]\n\n\
-  Runs civs simulate on town02 for every protocol (periodic, etsi, etsi-lookahead, and drl when\n\
-  --model is given) at 50, 100, 150 and 200 connected vehicles for 160 s, then writes plots and\n\
-  summary.csv / summary.json / SUMMARY.md into DIR (default runs/evaluate).\n\
+    "usage: cargo xtask evaluate [--out DIR] [--quick] [--seeds N,N,..] [--duration S] [--model BLOB]\n\n\
+  Runs civs simulate on town02 for every protocol (periodic, etsi, etsi-lookahead, drl with the\n\
+  shipped model/artifacts/model.blob or --model, random at drl's Transmit share, novelty) at 50,\n\
+  100, 150 and 200 connected vehicles for 160 s (--duration) and each seed (default 101; training\n\
+  used town01 seeds 1-9 and town02 seed 1001), then writes plots and summary.csv / summary.json /\n\
+  SUMMARY.md (means over the seeds) into DIR (default runs/evaluate).\n\
   --quick   50 and 100 vehicles for 20 s: a smoke run of the whole pipeline in about a minute";
 
 fn parse(root: &Path, args: &[String]) -> Result<Plan> {
@@ -36,9 +39,13 @@ fn parse(root: &Path, args: &[String]) -> Result<Plan> {
         out: root.join("runs/evaluate"),
         densities: vec![50, 100, 150, 200],
         duration_s: 160,
-        seed: 1,
+        seeds: vec![101],
         model: None,
     };
+    let shipped = root.join("model/artifacts/model.blob");
+    if shipped.is_file() {
+        plan.model = Some(shipped);
+    }
     let mut it = args.iter();
     while let Some(arg) = it.next() {
         let mut value = |name: &str| {
@@ -48,11 +55,19 @@ fn parse(root: &Path, args: &[String]) -> Result<Plan> {
         };
         match arg.as_str() {
             "--out" => plan.out = PathBuf::from(value("--out")?),
-            "--seed" => {
-                let v = value("--seed")?;
-                plan.seed = v
+            "--seeds" | "--seed" => {
+                let v = value("--seeds")?;
+                plan.seeds = v
+                    .split(',')
+                    .map(|s| s.trim().parse())
+                    .collect::<Result<_, _>>()
+                    .with_context(|| format!("--seeds {v}: not a list of unsigned integers"))?;
+            }
+            "--duration" => {
+                let v = value("--duration")?;
+                plan.duration_s = v
                     .parse()
-                    .with_context(|| format!("--seed {v}: not an unsigned integer"))?;
+                    .with_context(|| format!("--duration {v}: not whole seconds"))?;
             }
             "--model" => plan.model = Some(PathBuf::from(value("--model")?)),
             "--quick" => {
@@ -98,37 +113,62 @@ pub fn run(root: &Path, args: &[String]) -> Result<()> {
     std::fs::create_dir_all(&plan.out)
         .with_context(|| format!("creating {}", plan.out.display()))?;
 
-    let mut protocols = vec!["periodic", "etsi", "etsi-lookahead"];
+    // drl first: random runs at its measured Transmit share.
+    let mut protocols = Vec::new();
     if plan.model.is_some() {
         protocols.push("drl");
+    }
+    protocols.extend(["periodic", "etsi", "etsi-lookahead", "novelty"]);
+    if plan.model.is_some() {
+        protocols.push("random");
     }
     let mut rows = Vec::new();
     for &n in &plan.densities {
         let mut dirs = Vec::new();
         for &protocol in &protocols {
-            let dir = plan.out.join(format!("{protocol}-{n}"));
-            eprintln!(
-                "evaluate: town02, {n} vehicles, {protocol}, {} s",
-                plan.duration_s
-            );
-            let mut cmd = Command::new(&civs);
-            cmd.args(["simulate", "--map", "town02", "--protocol", protocol])
+            let mut per_seed = Vec::new();
+            for &seed in &plan.seeds {
+                let dir = plan.out.join(format!("{protocol}-{n}-seed{seed}"));
+                eprintln!(
+                    "evaluate: town02, {n} vehicles, {protocol}, {} s, seed {seed}",
+                    plan.duration_s
+                );
+                let mut cmd = Command::new(&civs);
+                cmd.args([
+                    "simulate",
+                    "--quiet",
+                    "--map",
+                    "town02",
+                    "--protocol",
+                    protocol,
+                ])
                 .args(["--vehicles", &n.to_string()])
                 .args(["--duration", &plan.duration_s.to_string()])
-                .args(["--seed", &plan.seed.to_string()])
+                .args(["--seed", &seed.to_string()])
                 .arg("--out")
                 .arg(&dir);
-            if protocol == "drl" {
-                if let Some(model) = &plan.model {
-                    cmd.arg("--model").arg(model);
+                if protocol == "drl" {
+                    if let Some(model) = &plan.model {
+                        cmd.arg("--model").arg(model);
+                    }
                 }
+                if protocol == "random" {
+                    // drl's share at this density and seed.
+                    let drl = Row::read(&plan.out.join(format!("drl-{n}-seed{seed}")), "drl", n)?;
+                    let share = drl.get("transmit_share").unwrap_or(1.0);
+                    let config = plan.out.join(format!("random-{n}-seed{seed}.toml"));
+                    std::fs::write(&config, format!("[random]\ntransmit_share = {share}\n"))
+                        .with_context(|| format!("writing {}", config.display()))?;
+                    cmd.arg("--config").arg(&config);
+                }
+                let status = cmd.status().context("running civs simulate")?;
+                if !status.success() {
+                    bail!("civs simulate failed for {protocol} at {n} vehicles, seed {seed} ({status})");
+                }
+                per_seed.push(Row::read(&dir, protocol, n)?);
+                dirs.push(dir);
             }
-            let status = cmd.status().context("running civs simulate")?;
-            if !status.success() {
-                bail!("civs simulate failed for {protocol} at {n} vehicles ({status})");
-            }
-            rows.push(Row::read(&dir, protocol, n)?);
-            dirs.push(dir);
+            rows.push(Row::mean(&per_seed));
         }
         let chart = plan.out.join(format!("town02-{n}.svg"));
         let status = Command::new(&civs)
@@ -154,8 +194,10 @@ struct Row {
     values: Vec<(&'static str, f64)>,
 }
 
-const KEYS: [&str; 8] = [
+const KEYS: [&str; 10] = [
     "detection_ratio",
+    "detection_ratio_tracked",
+    "transmit_share",
     "packet_reception_ratio",
     "objects_per_vehicle_per_s",
     "cpms_per_vehicle_per_s",
@@ -186,6 +228,25 @@ impl Row {
             values,
         })
     }
+
+    /// One value by key.
+    fn get(&self, key: &str) -> Option<f64> {
+        self.values.iter().find(|(k, _)| *k == key).map(|&(_, v)| v)
+    }
+
+    /// The mean over seeds of each value.
+    fn mean(rows: &[Row]) -> Row {
+        let n = rows.len().max(1) as f64;
+        let values = KEYS
+            .iter()
+            .map(|&k| (k, rows.iter().filter_map(|r| r.get(k)).sum::<f64>() / n))
+            .collect();
+        Row {
+            protocol: rows.first().map(|r| r.protocol.clone()).unwrap_or_default(),
+            vehicles: rows.first().map_or(0, |r| r.vehicles),
+            values,
+        }
+    }
 }
 
 /// CPU model and core count, from /proc/cpuinfo.
@@ -210,10 +271,10 @@ fn write_summary(plan: &Plan, rows: &[Row]) -> Result<()> {
     }
     csv.push('\n');
     let mut md = format!(
-        "# Evaluation on town02 (the paper's Map 2)\n\n{} s per run, seed {}, measured on {}.\n\
+        "# Evaluation on town02 (the paper's Map 2)\n\n{} s per run, mean over seeds {:?}, measured on {}.\n\
          Regenerate with `cargo xtask evaluate`.\n\n| protocol | vehicles |",
         plan.duration_s,
-        plan.seed,
+        plan.seeds,
         machine()
     );
     for key in KEYS {

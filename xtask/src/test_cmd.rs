@@ -95,6 +95,18 @@ const DOC_TESTS: Step = Step {
     name: "doc tests",
     args: &["test", "--workspace", "--doc"],
 };
+const TRAIN_QUICK: Step = Step {
+    name: "civs train --quick and civs verify (--features train)",
+    args: &[
+        "test",
+        "-p",
+        "civs-sim",
+        "--features",
+        "train",
+        "--test",
+        "train_quick",
+    ],
+};
 const QEMU: Step = Step {
     name: "cargo xtask qemu",
     args: &["xtask", "qemu"],
@@ -108,7 +120,7 @@ pub fn run(root: &Path) -> Result<bool> {
     } else {
         CARGO_TEST
     };
-    let steps = [FMT, FMT_M4, CLIPPY, tests, DOC_TESTS, QEMU];
+    let steps = [FMT, FMT_M4, CLIPPY, tests, DOC_TESTS, TRAIN_QUICK, QEMU];
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let mut failed = Vec::new();
     let mut counts = Counts::default();

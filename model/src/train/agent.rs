@@ -7,7 +7,8 @@ use std::sync::{Arc, Mutex};
 
 use burn::module::Module;
 use burn::nn::loss::{HuberLossConfig, Reduction};
-use burn::optim::{AdamConfig, GradientClippingConfig, GradientsParams};
+use burn::optim::grad_clipping::GradientClippingConfig;
+use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use civs_firmware::config::INPUT_LEN;
 use civs_firmware::policy::Action;

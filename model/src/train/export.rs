@@ -8,6 +8,7 @@
 use std::path::Path;
 
 use anyhow::Context;
+use burn::module::Module;
 use burn::tensor::Device;
 use civs_firmware::config::INPUT_LEN;
 

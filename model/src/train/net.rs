@@ -163,6 +163,6 @@ pub fn batch_tensor(flat: Vec<f32>, batch: usize, device: &Device) -> Tensor<4> 
 /// A tensor's values, row-major.
 pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
-        .to_vec::<f32>()
+        .try_to_vec::<f32>()
         .expect("the Q-network's tensors are f32")
 }
