@@ -22,6 +22,9 @@ pub const INPUT_LEN: usize = PLANES * WINDOW * CELLS;
 /// Most objects one CPM carries (and most local detections handed in per tick).
 pub const MAX_OBJECTS: usize = 64;
 
+/// Most objects the tracker (the local environment model, `tracker`) follows at once.
+pub const MAX_TRACKS: usize = 64;
+
 /// Ticks between two CPMs carrying the sensor-information container (once a second at 10 Hz:
 /// ticks 0, 10, 20, …).
 pub const SENSOR_INFO_PERIOD_TICKS: u32 = 10;

@@ -12,6 +12,7 @@
 //! - [`window`] — the state window of W ticks, producing the network input tensor;
 //! - [`qnet`] — the model blob, its validated plan and the int8 / f32 forward passes;
 //! - [`policy`] — the per-tick decision that owns all of the above;
+//! - [`tracker`] — the local environment model: a constant-velocity Kalman multi-object tracker;
 //! - [`wire`] — host ↔ OBU messages, postcard-encoded, framed with a CRC-32;
 //! - [`crc`] — the CRC-32 shared by the wire framing and the model blob.
 //!
@@ -45,5 +46,6 @@ pub mod messages;
 pub mod policy;
 pub mod projection;
 pub mod qnet;
+pub mod tracker;
 pub mod window;
 pub mod wire;
