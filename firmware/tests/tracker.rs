@@ -13,7 +13,14 @@ const EGO: Pose = Pose {
     heading: 0.0,
 };
 
-fn object(id: u16, class: ObjectClass, ahead: f32, left: f32, heading: f32, speed: f32) -> PerceivedObject {
+fn object(
+    id: u16,
+    class: ObjectClass,
+    ahead: f32,
+    left: f32,
+    heading: f32,
+    speed: f32,
+) -> PerceivedObject {
     PerceivedObject {
         id,
         class,
@@ -130,7 +137,9 @@ fn a_pedestrian_never_joins_a_car_track_at_the_same_spot() {
     let mut t = tracker();
     t.step(0, &EGO, &[car(1, 15.0, 0.0, 0.0, 0.0)]).unwrap();
     let walker = object(2, ObjectClass::Pedestrian, 15.0, 0.0, 0.0, 0.0);
-    let s = t.step(1, &EGO, &[car(1, 15.0, 0.0, 0.0, 0.0), walker]).unwrap();
+    let s = t
+        .step(1, &EGO, &[car(1, 15.0, 0.0, 0.0, 0.0), walker])
+        .unwrap();
     assert_eq!((s.assigned, s.started), (1, 1));
     assert_eq!(t.tracks()[1].class, ObjectClass::Pedestrian);
 }
@@ -138,13 +147,19 @@ fn a_pedestrian_never_joins_a_car_track_at_the_same_spot() {
 #[test]
 fn a_jump_beyond_the_gate_starts_a_new_track() {
     // Fresh track: position variance σp² = (0.1 + 0.01·20)² = 0.09 m²; one tick later it is
-    // 0.09 + 0.01·σv² + Q, well under 1 m². A car reported 5 m off its prediction has
-    // d² > 25 / (2 · 1 m²) > 9.21, outside the gate.
+    // 0.09 + 0.01·σv² + Q ≈ 0.09 m² (σv = 0.2 m/s), and S adds the new report's
+    // (0.1 + 0.01·25)² = 0.1225 m²: S ≈ 0.21 m². A car reported 5 m off its prediction has
+    // d² ≈ 25 / 0.21 ≈ 117, far outside the gate of 25; 2 m off (the report at 22 m has
+    // σ = 0.32 m, so S ≈ 0.19 m² and d² ≈ 21) is inside.
     let mut t = tracker();
     t.step(0, &EGO, &[car(1, 20.0, 0.0, 0.0, 0.0)]).unwrap();
     let s = t.step(1, &EGO, &[car(1, 25.0, 0.0, 0.0, 0.0)]).unwrap();
     assert_eq!((s.assigned, s.started), (0, 1));
     assert_eq!(t.tracks().len(), 2);
+    let mut t = tracker();
+    t.step(0, &EGO, &[car(1, 20.0, 0.0, 0.0, 0.0)]).unwrap();
+    let s = t.step(1, &EGO, &[car(1, 22.0, 0.0, 0.0, 0.0)]).unwrap();
+    assert_eq!((s.assigned, s.started), (1, 0));
 }
 
 #[test]
@@ -153,7 +168,9 @@ fn a_parked_car_seen_with_noise_settles_and_keeps_its_heading() {
     // stays under 1 m/s, so the reported heading is the measured one, never a wild course.
     let mut t = tracker();
     let half_pi = core::f32::consts::FRAC_PI_2;
-    let jitter = [0.03f32, -0.05, 0.01, 0.04, -0.02, 0.0, -0.04, 0.05, 0.02, -0.01];
+    let jitter = [
+        0.03f32, -0.05, 0.01, 0.04, -0.02, 0.0, -0.04, 0.05, 0.02, -0.01,
+    ];
     for (tick, j) in jitter.iter().enumerate() {
         let speed = (j * 4.0).max(0.0);
         let c = car(1, 30.0 + j, 5.0 - j, half_pi + j, speed);
@@ -165,20 +182,41 @@ fn a_parked_car_seen_with_noise_settles_and_keeps_its_heading() {
     assert!(!track.has_course());
     assert!((track.heading() - (half_pi - 0.01)).abs() < 1e-6);
     let (x, y) = track.position();
-    assert!((x - 30.0).abs() < 0.05 && (y - 5.0).abs() < 0.05, "({x}, {y})");
+    assert!(
+        (x - 30.0).abs() < 0.05 && (y - 5.0).abs() < 0.05,
+        "({x}, {y})"
+    );
 }
 
 #[test]
 fn the_sixty_fifth_object_is_left_untracked() {
     let mut t = tracker();
     let near: Vec<_> = (0..MAX_OBJECTS as u16)
-        .map(|i| object(i, ObjectClass::StaticObstacle, 10.0 + 3.0 * f32::from(i), 0.0, 0.0, 0.0))
+        .map(|i| {
+            object(
+                i,
+                ObjectClass::StaticObstacle,
+                10.0 + 3.0 * f32::from(i),
+                0.0,
+                0.0,
+                0.0,
+            )
+        })
         .collect();
     let s = t.step(0, &EGO, &near).unwrap();
     assert_eq!(s.started as usize, MAX_TRACKS);
     // 64 other objects elsewhere while the first 64 coast: no room for any of them.
     let far: Vec<_> = (0..MAX_OBJECTS as u16)
-        .map(|i| object(i, ObjectClass::StaticObstacle, 10.0 + 3.0 * f32::from(i), 50.0, 0.0, 0.0))
+        .map(|i| {
+            object(
+                i,
+                ObjectClass::StaticObstacle,
+                10.0 + 3.0 * f32::from(i),
+                50.0,
+                0.0,
+                0.0,
+            )
+        })
         .collect();
     let s = t.step(1, &EGO, &far).unwrap();
     assert_eq!((s.started, s.untracked), (0, MAX_OBJECTS as u16));
@@ -192,16 +230,17 @@ fn time_only_moves_forward_and_bad_numbers_are_refused() {
         t.step(5, &EGO, &[]),
         Err(TrackerError::TickNotAfterLast { tick: 5, last: 5 })
     );
-    let nan_pose = Pose {
-        x: f32::NAN,
-        ..EGO
-    };
+    let nan_pose = Pose { x: f32::NAN, ..EGO };
     assert_eq!(
         t.step(6, &nan_pose, &[]),
         Err(TrackerError::NonFiniteEgoPose { tick: 6 })
     );
     let s = t
-        .step(7, &EGO, &[car(1, f32::NAN, 0.0, 0.0, 0.0), car(2, 10.0, 0.0, 0.0, 0.0)])
+        .step(
+            7,
+            &EGO,
+            &[car(1, f32::NAN, 0.0, 0.0, 0.0), car(2, 10.0, 0.0, 0.0, 0.0)],
+        )
         .unwrap();
     assert_eq!((s.rejected, s.started), (1, 1));
     assert_eq!(

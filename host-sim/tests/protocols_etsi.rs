@@ -1,4 +1,8 @@
-//! ETSI generation rules and the look-ahead on constructed object tracks.
+//! ETSI generation rules and the look-ahead on constructed object reports, with the rules run
+//! on the raw reports (`EtsiConfig::before_issue_12`: no tracker, no group, no stagger, the
+//! sensor-information container only in CPMs sent anyway, the age rule at 1.1 s), so that each
+//! report is exactly the state compared. `protocols_etsi_tracks.rs` tests the same rules on
+//! the tracker's estimates.
 //!
 //! The ego sits at the origin heading east, so an object's vehicle-frame report equals its world
 //! position; every threshold is tested just below and just above.
@@ -51,8 +55,12 @@ fn ids(cpm: &Cpm) -> Vec<u16> {
     cpm.objects.iter().map(|o| o.id).collect()
 }
 
+fn raw() -> EtsiConfig {
+    EtsiConfig::before_issue_12()
+}
+
 fn etsi() -> Etsi {
-    Etsi::new(EtsiConfig::default(), false).unwrap()
+    Etsi::new(raw(), false, 1).unwrap()
 }
 
 #[test]
@@ -184,9 +192,9 @@ fn generation_period_bounds() {
     // checks, and so the CPMs, come every third tick.
     let config = EtsiConfig {
         generation_period_ms: 300,
-        ..EtsiConfig::default()
+        ..raw()
     };
-    let mut p = Etsi::new(config, false).unwrap();
+    let mut p = Etsi::new(config, false, 1).unwrap();
     let ticks: Vec<u32> = (0..10)
         .filter(|&t| decide(&mut p, t, &[object(1, 5.0 * t as f32, 0.0, 0.0)]).is_some())
         .collect();
@@ -233,7 +241,7 @@ fn out_of_range_periods_are_refused_naming_the_key() {
             "max_period_ms",
         ),
     ] {
-        let message = Etsi::new(config, false).unwrap_err().to_string();
+        let message = Etsi::new(config, false, 1).unwrap_err().to_string();
         assert!(message.contains(key), "{message}");
         assert!(message.contains("allowed"), "{message}");
     }
@@ -273,7 +281,7 @@ fn plain_etsi_on_two_constant_velocity_tracks() {
 fn lookahead_includes_what_would_trigger_at_the_next_check() {
     // At tick 3 A triggers; B has moved 3.6 m and is predicted at 4.8 m by tick 4, so it rides
     // along. At tick 6 B has moved 3.6 m since tick 3, predicted 4.8 m: rides along again.
-    let lookahead = Etsi::new(EtsiConfig::default(), true).unwrap();
+    let lookahead = Etsi::new(raw(), true, 1).unwrap();
     assert_eq!(
         run(lookahead),
         vec![

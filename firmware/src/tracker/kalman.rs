@@ -173,7 +173,10 @@ mod tests {
     fn process_noise_matches_the_white_acceleration_model() {
         // σa = 2, dt = 1: Q = 4·[1/4, 1/2, 1] = [1, 2, 4].
         let q = process_noise(1.0, 2.0);
-        assert_eq!((q.m11, q.m13, q.m33, q.m22, q.m24, q.m44), (1.0, 2.0, 4.0, 1.0, 2.0, 4.0));
+        assert_eq!(
+            (q.m11, q.m13, q.m33, q.m22, q.m24, q.m44),
+            (1.0, 2.0, 4.0, 1.0, 2.0, 4.0)
+        );
         assert_eq!(q.m12, 0.0);
     }
 

@@ -23,6 +23,7 @@ pub mod kalman;
 
 use heapless::Vec;
 use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
 
 use crate::config::{MAX_OBJECTS, MAX_TRACKS};
 use crate::messages::{sin_cos, ObjectClass, PerceivedObject, Pose};
@@ -36,10 +37,12 @@ const CANDIDATES_PER_DETECTION: usize = 4;
 const MAX_PAIRS: usize = CANDIDATES_PER_DETECTION * MAX_OBJECTS;
 
 /// The tracker's parameters, each with its unit and where its default comes from.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct TrackerConfig {
     /// Standard deviation of the white acceleration noise of the constant-velocity model, m/s²
-    /// (3: urban traffic brakes and turns at up to about 3 m/s²).
+    /// (1: smooth enough that a standing object's speed noise does not re-trigger the 0.5 m/s rule;
+    /// braking and turning at 2–3 m/s² lag by a few ticks).
     pub accel_sigma: f32,
     /// Position noise of a detection, `base + per_m · distance`, metres (0.1 + 0.01/m, the
     /// simulator's camera noise: a tracker is tuned to its sensor).
@@ -54,8 +57,10 @@ pub struct TrackerConfig {
     pub speed_sigma_mps: f32,
     /// Growth of the speed noise per metre of distance.
     pub speed_sigma_per_m: f32,
-    /// Gate on the squared Mahalanobis distance of the position innovation (9.21: the 99 %
-    /// point of χ² with 2 degrees of freedom).
+    /// Gate on the squared Mahalanobis distance of the position innovation (25: five standard
+    /// deviations; a true detection falls outside with probability e^(−25/2) ≈ 4·10⁻⁶ per tick.
+    /// The textbook 99 % point of χ²₂, 9.21, splits a converged track about once in 100 ticks,
+    /// and every split is a "new" object for the ETSI rules).
     pub gate: f32,
     /// Ticks a track may go unseen before it ends (10: one second).
     pub max_coast_ticks: u32,
@@ -67,14 +72,14 @@ pub struct TrackerConfig {
 impl TrackerConfig {
     /// The defaults (see each field).
     pub const DEFAULT: TrackerConfig = TrackerConfig {
-        accel_sigma: 3.0,
+        accel_sigma: 1.0,
         position_sigma_m: 0.1,
         position_sigma_per_m: 0.01,
         heading_sigma_deg: 1.0,
         heading_sigma_per_m_deg: 0.05,
         speed_sigma_mps: 0.1,
         speed_sigma_per_m: 0.005,
-        gate: 9.21,
+        gate: 25.0,
         max_coast_ticks: 10,
         min_speed_for_course_mps: 1.0,
     };
@@ -149,7 +154,10 @@ impl core::fmt::Display for TrackerError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             TrackerError::BadParameter { field, allowed } => {
-                write!(f, "tracker parameter {field} is out of range: allowed {allowed}")
+                write!(
+                    f,
+                    "tracker parameter {field} is out of range: allowed {allowed}"
+                )
             }
             TrackerError::TickNotAfterLast { tick, last } => write!(
                 f,

@@ -9,10 +9,12 @@
 //!   every locally perceived object, whenever it perceives any.
 //! - [`etsi::Etsi`] — the ETSI object-inclusion and generation rules (TR 103 562 V2.1.1 §4.3 /
 //!   TS 103 324 §6.1), optionally with the look-ahead of Thandavarayan et al., IEEE TVT 2020.
+//!   [`etsi_dcc`] adds reactive DCC (TS 102 687) on the generation interval (`etsi-dcc`).
 //! - [`drl::Drl`] — the firmware's DQN decision (`civs_firmware::policy`), Transmit or Discard.
 
 pub mod drl;
 pub mod etsi;
+pub mod etsi_dcc;
 pub mod periodic;
 
 use civs_firmware::config::MAX_OBJECTS;
@@ -63,6 +65,8 @@ pub enum ProtocolKind {
     Etsi,
     /// ETSI rules plus look-ahead (Thandavarayan et al., IEEE TVT 2020).
     EtsiLookahead,
+    /// ETSI rules under reactive DCC (TS 102 687), as Artery runs them by default.
+    EtsiDcc,
     /// The firmware's DQN decision with the model blob given by `--model`.
     Drl,
 }
@@ -74,6 +78,7 @@ impl ProtocolKind {
             ProtocolKind::Periodic => "periodic",
             ProtocolKind::Etsi => "etsi",
             ProtocolKind::EtsiLookahead => "etsi-lookahead",
+            ProtocolKind::EtsiDcc => "etsi-dcc",
             ProtocolKind::Drl => "drl",
         }
     }
@@ -136,6 +141,9 @@ pub enum ProtocolError {
         /// The allowed range.
         allowed: &'static str,
     },
+    /// A tracker parameter under `[etsi.tracker]` is out of range.
+    #[error("etsi.tracker: {0}")]
+    Tracker(#[source] civs_firmware::tracker::TrackerError),
     /// `--protocol drl` without `--model`.
     #[error(
         "protocol drl needs a model blob: pass --model FILE (or `model = \"FILE\"` in the config)"

@@ -31,7 +31,10 @@ impl<'a> ProtocolFactory<'a> {
             ProtocolKind::Periodic => ProtocolFactory::Periodic,
             ProtocolKind::Etsi | ProtocolKind::EtsiLookahead => {
                 let lookahead = kind == ProtocolKind::EtsiLookahead;
-                ProtocolFactory::Etsi(Box::new(Etsi::new(config.etsi, lookahead)?))
+                ProtocolFactory::Etsi(Box::new(Etsi::new(config.etsi, lookahead, config.seed)?))
+            }
+            ProtocolKind::EtsiDcc => {
+                ProtocolFactory::Etsi(Box::new(Etsi::with_dcc(config.etsi, config.seed, obu)?))
             }
             ProtocolKind::Drl => {
                 ProtocolFactory::Drl(obu, Box::new(model.ok_or(ProtocolError::MissingModel)?))
