@@ -16,6 +16,7 @@ mod qemu_cmd;
 mod scene;
 mod test_cmd;
 mod tools;
+mod tracker_check;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

@@ -6,7 +6,7 @@ use std::time::Duration;
 use anyhow::{bail, Result};
 use civs_replay::record::{Record, Verdict};
 
-use crate::{assets, budget, compare, elf_size, image, qemu, scene, tools};
+use crate::{assets, budget, compare, elf_size, image, qemu, scene, tools, tracker_check};
 
 /// How long the image may run on QEMU (it needs about a second).
 const QEMU_TIMEOUT: Duration = Duration::from_secs(120);
@@ -121,6 +121,17 @@ pub fn run(root: &Path) -> Result<()> {
         mean(|r| r.cost.projection),
         mean(|r| r.cost.psi),
         mean(|r| r.cost.forward_f32),
+    );
+    let tracker = tracker_check::compare(
+        &tracker_check::parse_lines(&run.stdout)?,
+        &tracker_check::host_lines(&assets.script)?,
+    )?;
+    let tracker_stack = compare::field(&run.stdout, "tracker summary", "stack")?;
+    println!(
+        "xtask qemu: tracker bit-identical on {} ticks (state and covariance fingerprints); {} \
+         instructions (emulated core) per tick on average, {} at most, with up to {} tracks; \
+         stack {tracker_stack} B",
+        tracker.ticks, tracker.mean_instructions, tracker.max_instructions, tracker.max_tracks
     );
     let summary = Summary {
         states: agreement.states,

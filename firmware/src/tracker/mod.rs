@@ -26,6 +26,7 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{MAX_OBJECTS, MAX_TRACKS};
+use crate::crc::Crc32;
 use crate::messages::{sin_cos, ObjectClass, PerceivedObject, Pose};
 use kalman::{CvFilter, Measurement};
 
@@ -309,6 +310,23 @@ impl Tracker {
     /// The last tick processed.
     pub fn last_tick(&self) -> Option<u32> {
         self.last_tick
+    }
+
+    /// A CRC-32 over every live track's id, tag, ticks, state and covariance bits (little
+    /// endian, oldest track first): equal fingerprints mean bit-identical trackers, which is how
+    /// the Cortex-M4F image is compared with the host.
+    pub fn fingerprint(&self) -> u32 {
+        let mut crc = Crc32::new();
+        for t in &self.tracks {
+            crc.update(&t.id.to_le_bytes());
+            crc.update(&t.tag.to_le_bytes());
+            crc.update(&t.first_seen.to_le_bytes());
+            crc.update(&t.last_seen.to_le_bytes());
+            for v in t.filter.state.iter().chain(t.filter.covariance.iter()) {
+                crc.update(&v.to_bits().to_le_bytes());
+            }
+        }
+        crc.finish()
     }
 
     /// Drop every track and forget time (the next tick may be any number).

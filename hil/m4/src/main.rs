@@ -17,6 +17,7 @@ use core::fmt::Write;
 use civs_firmware::config::ObuConfig;
 use civs_firmware::policy::Decision;
 use civs_firmware::qnet::Plan;
+use civs_firmware::tracker::{Tracker, TrackerConfig, TrackerError};
 use civs_replay::replay::{self, ReplayInbox};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hio};
@@ -66,6 +67,7 @@ enum Failure {
     NoFloatSection,
     Singleton(&'static str),
     Replay(replay::ReplayError),
+    Tracker(TrackerError),
     Output,
 }
 
@@ -84,6 +86,7 @@ impl core::fmt::Display for Failure {
             Failure::NoFloatSection => write!(f, "the model blob has no f32 section"),
             Failure::Singleton(what) => write!(f, "the static {what} was already taken"),
             Failure::Replay(e) => write!(f, "replay: {e}"),
+            Failure::Tracker(e) => write!(f, "tracker: {e}"),
             Failure::Output => write!(f, "semihosting output failed"),
         }
     }
@@ -152,6 +155,24 @@ fn run(out: &mut hio::HostStream) -> Result<(), Failure> {
         out,
         "end states {} transmits {}",
         summary.states, summary.transmits
+    )?;
+
+    // The tracker (the local environment model) over the same script's sensor frames.
+    let tracker = Tracker::new(TrackerConfig::DEFAULT).map_err(Failure::Tracker)?;
+    let tracker =
+        cortex_m::singleton!(: Tracker = tracker).ok_or(Failure::Singleton("Tracker"))?;
+    stack::paint();
+    let tracked = civs_replay::tracker::run(SCRIPT, tracker, &mut instructions, out)
+        .map_err(Failure::Replay)?;
+    writeln!(
+        out,
+        "tracker summary ticks {} detections {} max_tracks {} instructions {} max {} stack {}",
+        tracked.ticks,
+        tracked.detections,
+        tracked.max_tracks,
+        tracked.instructions,
+        tracked.max_instructions,
+        stack::high_water()
     )?;
     let _ = meter.stop();
     Ok(())

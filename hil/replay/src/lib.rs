@@ -10,6 +10,7 @@
 
 pub mod record;
 pub mod replay;
+pub mod tracker;
 
 /// A source of "instructions executed so far" for per-stage costs.
 pub trait Meter {

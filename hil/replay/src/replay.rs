@@ -44,6 +44,13 @@ pub enum ReplayError {
     },
     /// The script ended with a tick still open (no `EndOfTick` after its last frames).
     UnfinishedTick,
+    /// The tracker refused the sensor frame at `offset`.
+    Tracker {
+        /// Where the frame starts.
+        offset: usize,
+        /// The tracker's reason.
+        error: civs_firmware::tracker::TrackerError,
+    },
     /// Writing a record failed.
     Output,
 }
@@ -56,6 +63,9 @@ impl core::fmt::Display for ReplayError {
                 write!(f, "frame at byte {offset}: OBU fault {fault:?}")
             }
             ReplayError::UnfinishedTick => write!(f, "the script ends inside a tick"),
+            ReplayError::Tracker { offset, error } => {
+                write!(f, "frame at byte {offset}: {error}")
+            }
             ReplayError::Output => write!(f, "writing a record failed"),
         }
     }
