@@ -223,6 +223,14 @@ fn the_sixty_fifth_object_is_left_untracked() {
 }
 
 #[test]
+fn the_const_tracker_is_the_validated_default_one() {
+    let t = Tracker::with_defaults();
+    assert_eq!(*t.config(), TrackerConfig::DEFAULT);
+    assert!(t.tracks().is_empty());
+    assert!(TrackerConfig::DEFAULT.validate().is_ok());
+}
+
+#[test]
 fn time_only_moves_forward_and_bad_numbers_are_refused() {
     let mut t = tracker();
     t.step(5, &EGO, &[]).unwrap();

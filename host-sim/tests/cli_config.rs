@@ -74,7 +74,7 @@ fn obu_sizes_and_thresholds_out_of_range_name_their_key() {
 fn a_bad_protocol_lists_the_protocols() {
     let stderr = simulate_with_config("protocol = \"fast\"\n");
     assert!(stderr.contains("fast"), "{stderr}");
-    for allowed in ["periodic", "etsi", "etsi-lookahead", "drl"] {
+    for allowed in ["periodic", "etsi", "etsi-lookahead", "etsi-dcc", "drl"] {
         assert!(stderr.contains(allowed), "{allowed} missing: {stderr}");
     }
 }
@@ -119,7 +119,7 @@ fn a_bad_map_flag_lists_the_maps_and_flags_override_the_file() {
     let (ok, _, stderr) = civs(&["simulate", "--protocol", "fast", "--out", "x"]);
     assert!(!ok);
     assert!(
-        stderr.contains("possible values: periodic, etsi, etsi-lookahead, drl"),
+        stderr.contains("possible values: periodic, etsi, etsi-lookahead, etsi-dcc, drl"),
         "{stderr}"
     );
 }

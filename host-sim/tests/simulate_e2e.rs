@@ -65,7 +65,7 @@ fn each_protocol_runs_and_writes_its_files() {
     let dir = tempfile::tempdir().unwrap();
     let blob = dir.path().join("random.blob");
     std::fs::write(&blob, civs_model::random_blob(5, 16, false).unwrap()).unwrap();
-    for protocol in ["periodic", "etsi", "etsi-lookahead", "drl"] {
+    for protocol in ["periodic", "etsi", "etsi-lookahead", "etsi-dcc", "drl"] {
         let out = dir.path().join(protocol);
         let mut args = SHORT.to_vec();
         args.extend(["--protocol", protocol]);

@@ -83,6 +83,33 @@ pub fn run(root: &Path) -> Result<()> {
     let image_records = compare::parse_records(&run.stdout, "image output")?;
     let host_records = compare::host_records(&assets.blob, &assets.script)?;
     let agreement = compare::compare(&image_records, &host_records)?;
+    let (host_script, host_dense) = tracker_check::host_lines(&assets.script)?;
+    let tracker = tracker_check::compare(
+        &tracker_check::parse_lines(&run.stdout, "tracker")?,
+        &host_script,
+    )?;
+    let dense = tracker_check::compare(
+        &tracker_check::parse_lines(&run.stdout, "tracker-dense")?,
+        &host_dense,
+    )?;
+    let tracker_stack = compare::field(&run.stdout, "tracker summary", "stack")?.max(
+        compare::field(&run.stdout, "tracker-dense summary", "stack")?,
+    );
+    println!(
+        "xtask qemu: tracker bit-identical on the script's {} ticks and the dense scene's {} \
+         (state and covariance fingerprints); instructions (emulated core) per tick: script \
+         mean {} max {} (up to {} tracks), dense scene of {} cars mean {} max {} ({} tracks); \
+         stack {tracker_stack} B",
+        tracker.ticks,
+        dense.ticks,
+        tracker.mean_instructions,
+        tracker.max_instructions,
+        tracker.max_tracks,
+        civs_replay::tracker::DENSE_CARS,
+        dense.mean_instructions,
+        dense.max_instructions,
+        dense.max_tracks,
+    );
     let states = compare::field(&run.stdout, "end ", "states")?;
     if states != image_records.len() as u64 {
         bail!(
@@ -95,7 +122,8 @@ pub fn run(root: &Path) -> Result<()> {
         .filter(|r| r.verdict == Verdict::Transmit)
         .count();
     let (per_pass, lo, hi) = forward_i8_instructions(&image_records)?;
-    let stack = compare::field(&run.stdout, "stack ", "high_water")?;
+    // The deepest of the replay's and the tracker's runs (each painted afresh).
+    let stack = compare::field(&run.stdout, "stack ", "high_water")?.max(tracker_stack);
     let footprint = elf_size::footprint(&elf)?;
     let budget_path = root.join("hil/m4/budget.toml");
     let measured = budget::Measured {
@@ -121,17 +149,6 @@ pub fn run(root: &Path) -> Result<()> {
         mean(|r| r.cost.projection),
         mean(|r| r.cost.psi),
         mean(|r| r.cost.forward_f32),
-    );
-    let tracker = tracker_check::compare(
-        &tracker_check::parse_lines(&run.stdout)?,
-        &tracker_check::host_lines(&assets.script)?,
-    )?;
-    let tracker_stack = compare::field(&run.stdout, "tracker summary", "stack")?;
-    println!(
-        "xtask qemu: tracker bit-identical on {} ticks (state and covariance fingerprints); {} \
-         instructions (emulated core) per tick on average, {} at most, with up to {} tracks; \
-         stack {tracker_stack} B",
-        tracker.ticks, tracker.mean_instructions, tracker.max_instructions, tracker.max_tracks
     );
     let summary = Summary {
         states: agreement.states,

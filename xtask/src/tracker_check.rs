@@ -18,10 +18,10 @@ pub struct TrackerLine {
     pub instructions: u64,
 }
 
-/// Parse `tracker tick T tracks N fingerprint 0xF instr I`.
+/// Parse `LABEL tick T tracks N fingerprint 0xF instr I` (LABEL `tracker` or `tracker-dense`).
 pub fn parse_line(line: &str) -> Result<TrackerLine> {
     let words: Vec<&str> = line.split_whitespace().collect();
-    let ["tracker", "tick", tick, "tracks", tracks, "fingerprint", fp, "instr", instr] =
+    let [_label, "tick", tick, "tracks", tracks, "fingerprint", fp, "instr", instr] =
         words.as_slice()
     else {
         bail!("not a tracker tick line: {line}");
@@ -37,21 +37,29 @@ pub fn parse_line(line: &str) -> Result<TrackerLine> {
     })
 }
 
-/// Every `tracker tick` line of `text`.
-pub fn parse_lines(text: &str) -> Result<Vec<TrackerLine>> {
+/// Every `LABEL tick` line of `text`.
+pub fn parse_lines(text: &str, label: &str) -> Result<Vec<TrackerLine>> {
+    let prefix = format!("{label} tick ");
     text.lines()
-        .filter(|l| l.starts_with("tracker tick "))
+        .filter(|l| l.starts_with(&prefix))
         .map(parse_line)
         .collect()
 }
 
-/// The host twin: the same script through the same tracker.
-pub fn host_lines(script: &[u8]) -> Result<Vec<TrackerLine>> {
+/// The host twin: the same script, then the dense scene, through the same tracker, as the
+/// image runs them; `(script lines, dense lines)`.
+pub fn host_lines(script: &[u8]) -> Result<(Vec<TrackerLine>, Vec<TrackerLine>)> {
     let mut tracker = Tracker::new(TrackerConfig::DEFAULT)?;
     let mut out = String::new();
     civs_replay::tracker::run(script, &mut tracker, &mut NoMeter, &mut out)
         .map_err(|e| anyhow::anyhow!("host tracker replay: {e}"))?;
-    parse_lines(&out)
+    tracker.reset();
+    civs_replay::tracker::run_dense(&mut tracker, &mut NoMeter, &mut out)
+        .map_err(|e| anyhow::anyhow!("host dense tracker scene: {e}"))?;
+    Ok((
+        parse_lines(&out, "tracker")?,
+        parse_lines(&out, "tracker-dense")?,
+    ))
 }
 
 /// What the comparison found.
@@ -137,7 +145,10 @@ mod tests {
         let image = [line(1, 7, 100), line(2, 8, 121)];
         let host = [line(1, 7, 0), line(2, 8, 0)];
         let a = compare(&image, &host).unwrap();
-        assert_eq!((a.ticks, a.mean_instructions, a.max_instructions), (2, 110, 121));
+        assert_eq!(
+            (a.ticks, a.mean_instructions, a.max_instructions),
+            (2, 110, 121)
+        );
     }
 
     #[test]
@@ -149,10 +160,13 @@ mod tests {
     }
 
     #[test]
-    fn the_host_twin_tracks_the_scripted_scene() {
+    fn the_host_twin_tracks_the_scripted_scene_and_every_dense_car() {
         let script = crate::scene::script().unwrap();
-        let lines = host_lines(&script).unwrap();
+        let (lines, dense) = host_lines(&script).unwrap();
         assert_eq!(lines.len(), crate::scene::TICKS as usize);
         assert!(lines.iter().all(|l| l.tracks > 0));
+        // 60 cars at constant velocity, jittered by 0.1 m at most: one track each, throughout.
+        assert_eq!(dense.len(), civs_replay::tracker::DENSE_TICKS as usize);
+        assert!(dense.iter().all(|l| l.tracks == 60), "{dense:?}");
     }
 }

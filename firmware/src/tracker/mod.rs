@@ -297,6 +297,17 @@ impl Tracker {
         })
     }
 
+    /// An empty tracker with [`TrackerConfig::DEFAULT`] (valid by construction; `const`, so a
+    /// static can hold one without a copy on the stack).
+    pub const fn with_defaults() -> Self {
+        Tracker {
+            config: TrackerConfig::DEFAULT,
+            tracks: Vec::new(),
+            last_tick: None,
+            next_id: 0,
+        }
+    }
+
     /// The configuration.
     pub fn config(&self) -> &TrackerConfig {
         &self.config

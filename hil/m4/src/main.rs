@@ -157,13 +157,27 @@ fn run(out: &mut hio::HostStream) -> Result<(), Failure> {
         summary.states, summary.transmits
     )?;
 
-    // The tracker (the local environment model) over the same script's sensor frames.
-    let tracker = Tracker::new(TrackerConfig::DEFAULT).map_err(Failure::Tracker)?;
-    let tracker =
-        cortex_m::singleton!(: Tracker = tracker).ok_or(Failure::Singleton("Tracker"))?;
+    run_tracker(out, &mut instructions)?;
+    let _ = meter.stop();
+    Ok(())
+}
+
+/// The tracker (the local environment model) over the script's sensor frames, one line per
+/// tick, then its summary with the stack high-water of this part. Kept out of line so that its
+/// frame (and the tracker's construction) does not enlarge the replay's.
+#[inline(never)]
+fn run_tracker(
+    out: &mut hio::HostStream,
+    instructions: &mut Instructions<'_>,
+) -> Result<(), Failure> {
+    TrackerConfig::DEFAULT
+        .validate()
+        .map_err(Failure::Tracker)?;
+    let tracker = cortex_m::singleton!(: Tracker = Tracker::with_defaults())
+        .ok_or(Failure::Singleton("Tracker"))?;
     stack::paint();
-    let tracked = civs_replay::tracker::run(SCRIPT, tracker, &mut instructions, out)
-        .map_err(Failure::Replay)?;
+    let tracked =
+        civs_replay::tracker::run(SCRIPT, tracker, instructions, out).map_err(Failure::Replay)?;
     writeln!(
         out,
         "tracker summary ticks {} detections {} max_tracks {} instructions {} max {} stack {}",
@@ -174,7 +188,20 @@ fn run(out: &mut hio::HostStream) -> Result<(), Failure> {
         tracked.max_instructions,
         stack::high_water()
     )?;
-    let _ = meter.stop();
+    tracker.reset();
+    stack::paint();
+    let dense =
+        civs_replay::tracker::run_dense(tracker, instructions, out).map_err(Failure::Replay)?;
+    writeln!(
+        out,
+        "tracker-dense summary ticks {} detections {} max_tracks {} instructions {} max {} stack {}",
+        dense.ticks,
+        dense.detections,
+        dense.max_tracks,
+        dense.instructions,
+        dense.max_instructions,
+        stack::high_water()
+    )?;
     Ok(())
 }
 
