@@ -256,3 +256,58 @@ fn time_only_moves_forward_and_bad_numbers_are_refused() {
         "tracker handed tick 5, not after the last tick 5: reset it first"
     );
 }
+
+mod arbitrary_input {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn any_object() -> impl Strategy<Value = PerceivedObject> {
+        let f = proptest::num::f32::ANY;
+        (any::<u16>(), 0usize..6, f, f, f, f, f, f).prop_map(|(id, c, a, l, h, s, len, w)| {
+            let classes = [
+                ObjectClass::Car,
+                ObjectClass::Bus,
+                ObjectClass::Truck,
+                ObjectClass::Bicycle,
+                ObjectClass::Pedestrian,
+                ObjectClass::StaticObstacle,
+            ];
+            PerceivedObject {
+                id,
+                class: classes[c],
+                ahead: a,
+                left: l,
+                heading: h,
+                speed: s,
+                length: len,
+                width: w,
+                confidence: 50,
+            }
+        })
+    }
+
+    proptest! {
+        // Any floats at all (NaN, infinities, 1e38) over several ticks: no panic, never more
+        // than MAX_TRACKS tracks, ids unique among live tracks.
+        #[test]
+        fn never_panics_and_keeps_its_bounds(
+            frames in proptest::collection::vec(proptest::collection::vec(any_object(), 0..80), 1..8),
+            pose in (proptest::num::f32::ANY, proptest::num::f32::ANY, proptest::num::f32::ANY),
+        ) {
+            let mut t = Tracker::new(TrackerConfig::DEFAULT).unwrap();
+            let ego = Pose { x: pose.0, y: pose.1, heading: pose.2 };
+            for (tick, detections) in frames.iter().enumerate() {
+                let _ = t.step(tick as u32, &ego, detections);
+                prop_assert!(t.tracks().len() <= MAX_TRACKS);
+                let mut ids: Vec<u16> = t.tracks().iter().map(|tr| tr.id).collect();
+                ids.sort_unstable();
+                ids.dedup();
+                prop_assert_eq!(ids.len(), t.tracks().len());
+                let _ = t.fingerprint();
+                for tr in t.tracks() {
+                    let _ = (tr.speed(), tr.heading(), tr.to_object(&ego, tr.tag));
+                }
+            }
+        }
+    }
+}

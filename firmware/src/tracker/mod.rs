@@ -475,9 +475,16 @@ impl Tracker {
             position_sigma: c.position_sigma_m + c.position_sigma_per_m * distance,
             velocity_sigma,
         };
-        let finite = [z.position.x, z.position.y, z.velocity.x, z.velocity.y]
-            .iter()
-            .all(|v| v.is_finite());
+        let finite = [
+            z.position.x,
+            z.position.y,
+            z.velocity.x,
+            z.velocity.y,
+            z.position_sigma,
+            z.velocity_sigma,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
         finite.then_some(z)
     }
 
