@@ -92,7 +92,11 @@ def main():
                     "cpms_per_vehicle_per_s": metric(m, "cpms_per_vehicle_per_s"),
                     "packet_reception_ratio": metric(m, "packet_reception_ratio"),
                     "detection_ratio_per_tick": metric(got[1], "detection_ratio"),
-                    "detection_ratio_tracked": metric(m, "detection_ratio"),
+                    # Once the simulator reports the 1 s-memory reading under its own key
+                    # (`detection_ratio_tracked`), take it; until then it is `detection_ratio`
+                    # of the window_ticks = 10 run.
+                    "detection_ratio_tracked": metric(m, "detection_ratio_tracked")
+                    or metric(m, "detection_ratio"),
                     "channel_load": metric(m, "channel_load"),
                 })
                 print(rows[-1], file=sys.stderr)
