@@ -12,7 +12,10 @@
 //! - [`window`] — the state window of W ticks, producing the network input tensor;
 //! - [`qnet`] — the model blob, its validated plan and the int8 / f32 forward passes;
 //! - [`policy`] — the per-tick decision that owns all of the above;
-//! - [`wire`] — host ↔ OBU messages, postcard-encoded, framed with a CRC-32;
+//! - [`wire`] — host ↔ OBU messages, postcard-encoded, framed with a CRC-32 (framing and codec
+//!   only);
+//! - [`obu`] — the OBU session above `wire`: owns the decision, frames in and frames out over
+//!   datagrams, `embedded-io` streams and `embedded-can` buses, and counts every bad frame;
 //! - [`crc`] — the CRC-32 shared by the wire framing and the model blob.
 //!
 //! Time enters only as a tick number handed in; nothing here knows files, threads or sockets.
@@ -42,6 +45,7 @@ pub mod config;
 pub mod congestion;
 pub mod crc;
 pub mod messages;
+pub mod obu;
 pub mod policy;
 pub mod projection;
 pub mod qnet;

@@ -30,6 +30,16 @@ pub enum ObjectClass {
     StaticObstacle,
 }
 
+/// The two actions of the paper's agent on its CPM (a message-level fact, so that the wire
+/// format can name it without depending on the decision that takes it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Action {
+    /// Broadcast the CPM this tick.
+    Transmit,
+    /// Do not broadcast it.
+    Discard,
+}
+
 /// Position and heading in the world frame.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 pub struct Pose {

@@ -18,23 +18,13 @@
 //! - **Tick numbers**: see [`crate::window`] — gaps become missing rows, a tick that does not
 //!   follow the last one clears the window. The outcome reports which happened.
 
-use serde::{Deserialize, Serialize};
-
 use crate::config::{ObuConfig, CELLS, INPUT_LEN, SENSOR_INFO_PERIOD_TICKS};
 use crate::congestion::{self, NetworkLoad};
+pub use crate::messages::Action;
 use crate::messages::{Bsm, Cpm, ObjectList, PerceivedObject};
 use crate::projection::{self, Category};
 use crate::qnet::{Arena, BlobError, Plan, QValuesI8};
 use crate::window::{Continuity, Row, StateWindow};
-
-/// The two actions of the paper's agent.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum Action {
-    /// Broadcast the CPM this tick.
-    Transmit,
-    /// Do not broadcast it.
-    Discard,
-}
 
 /// What the OBU is handed each 100 ms tick.
 #[derive(Clone, Copy, Debug)]

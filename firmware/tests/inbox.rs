@@ -3,7 +3,8 @@
 mod common;
 
 use civs_firmware::messages::ObjectList;
-use civs_firmware::wire::{Fault, FaultKind, Inbox, InboxEvent, WireMessage};
+use civs_firmware::obu::{Inbox, InboxEvent};
+use civs_firmware::wire::{Fault, FaultKind, WireMessage};
 use common::*;
 
 fn sensor_frame(tick: u32) -> WireMessage {

@@ -5,9 +5,10 @@
 
 use civs_firmware::config::ObuConfig;
 use civs_firmware::messages::{Bsm, Cpm, ObjectClass, ObjectList, PerceivedObject, Pose};
+use civs_firmware::obu::{Inbox, InboxEvent};
 use civs_firmware::policy::{assemble_cpm, decide, Action, Decision, TickInputs, TickOutcome};
 use civs_firmware::window::Continuity;
-use civs_firmware::wire::{self, Inbox, InboxEvent, WireMessage};
+use civs_firmware::wire::{self, WireMessage};
 
 fn blob(with_float: bool) -> Vec<u8> {
     civs_model::random_blob(7, 32, with_float).expect("random blob")

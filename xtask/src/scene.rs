@@ -188,9 +188,9 @@ pub fn script() -> Result<Vec<u8>, EncodeError> {
 mod tests {
     use super::*;
     use civs_firmware::config::ObuConfig;
+    use civs_firmware::obu::{Inbox, InboxEvent};
     use civs_firmware::policy::Decision;
     use civs_firmware::projection::{Category, Local};
-    use civs_firmware::wire::{Inbox, InboxEvent};
 
     /// The projection and ψ of every tick, through the firmware's inbox and stages.
     fn projected() -> Vec<(u32, [Category; 15], u8)> {

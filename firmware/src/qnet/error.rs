@@ -227,3 +227,7 @@ impl fmt::Display for BlobError {
         }
     }
 }
+
+impl core::error::Error for QuantIssue {}
+
+impl core::error::Error for BlobError {}

@@ -64,6 +64,8 @@ impl fmt::Display for NoFloatWeights {
     }
 }
 
+impl core::error::Error for NoFloatWeights {}
+
 /// int8 ping-pong buffer A: the quantised input, conv2's and fc1's outputs.
 const I8_A_LEN: usize = max(CONV1.input_len(), max(CONV2.output_len(), FC1.output_len()));
 /// int8 ping-pong buffer B: conv1's and conv3's outputs.

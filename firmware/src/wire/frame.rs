@@ -153,3 +153,63 @@ pub fn decode(bytes: &[u8]) -> Result<(WireMessage, usize), FrameError> {
     }
     Ok((message, total))
 }
+
+impl core::fmt::Display for FrameError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            FrameError::Truncated { have, need } => write!(
+                f,
+                "wire frame truncated: {have} bytes, the frame needs {need}; it was cut short on \
+                 the way"
+            ),
+            FrameError::BadMagic { found } => write!(
+                f,
+                "not a wire frame: byte 0 is {found:#04x}, expected {MAGIC:#04x}"
+            ),
+            FrameError::UnsupportedVersion { found } => write!(
+                f,
+                "wire format version {found}, this firmware speaks version {WIRE_VERSION}; \
+                 update the peer"
+            ),
+            FrameError::TooLong { len, max } => write!(
+                f,
+                "wire frame payload length {len} exceeds the largest accepted ({max} bytes)"
+            ),
+            FrameError::BadCrc { stored, computed } => write!(
+                f,
+                "wire frame CRC-32 mismatch: stored {stored:#010x}, computed {computed:#010x}; \
+                 the frame was corrupted on the way"
+            ),
+            FrameError::Postcard(e) => {
+                write!(f, "wire frame payload is not a message (postcard: {e})")
+            }
+            FrameError::TrailingBytes { unused } => write!(
+                f,
+                "wire frame payload has {unused} bytes after its message; the length field is \
+                 wrong"
+            ),
+        }
+    }
+}
+
+// postcard's error implements `core::error::Error` only with its `std` feature, so the
+// `Postcard` variant carries it in its message rather than as a source.
+impl core::error::Error for FrameError {}
+
+impl core::fmt::Display for EncodeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            EncodeError::BufferTooSmall { need, have } => write!(
+                f,
+                "output buffer of {have} bytes is too small for a {need}-byte wire frame"
+            ),
+            EncodeError::PayloadTooLong { len, max } => write!(
+                f,
+                "message of {len} bytes exceeds the largest wire payload ({max} bytes)"
+            ),
+            EncodeError::Postcard(e) => write!(f, "postcard could not encode the message: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for EncodeError {}

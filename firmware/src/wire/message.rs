@@ -6,8 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::CELLS;
 use crate::congestion::NetworkLoad;
-use crate::messages::{Bsm, Cpm, ObjectList};
-use crate::policy::{Action, TickOutcome};
+use crate::messages::{Action, Bsm, Cpm, ObjectList};
 use crate::projection::Category;
 use crate::window::Continuity;
 
@@ -50,6 +49,68 @@ pub enum WireMessage {
         /// The nonce of the ping.
         nonce: u32,
     },
+    /// Host → OBU: report the session's counters ([`WireMessage::Counters`]).
+    GetCounters,
+    /// OBU → host: what the session has seen since it started, by kind.
+    Counters(ObuCounters),
+}
+
+/// What an OBU session has seen since it started: good frames, decisions, and every kind of bad
+/// frame or message it refused, each counted on its own (saturating at `u32::MAX`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ObuCounters {
+    /// Frames that decoded into a message.
+    pub frames_ok: u32,
+    /// Ticks decided (`Decision` reports sent).
+    pub decisions: u32,
+    /// Frames shorter than their header or than the length it gives ([`FrameError::Truncated`](super::FrameError::Truncated)).
+    pub truncated: u32,
+    /// Frames not starting with the magic byte.
+    pub bad_magic: u32,
+    /// Frames of another wire version.
+    pub unsupported_version: u32,
+    /// Frames whose length field exceeds the largest payload.
+    pub too_long: u32,
+    /// Frames whose CRC-32 does not match (corrupted on the way).
+    pub bad_crc: u32,
+    /// Frames with a good CRC whose payload is not a message (postcard refused it, or bytes were
+    /// left over).
+    pub bad_payload: u32,
+    /// CAN frames the ISO-TP reassembly refused (bad PCI, length or sequence number).
+    pub isotp_refused: u32,
+    /// ISO-TP receptions abandoned because a new message started before the last one ended.
+    pub isotp_aborted: u32,
+    /// Messages only an OBU sends, received from the host.
+    pub unexpected_messages: u32,
+    /// `EndOfTick` with no `SensorFrame` before it (the sensor frame was lost).
+    pub no_sensor_frame: u32,
+    /// `EndOfTick` for another tick than the open `SensorFrame`.
+    pub tick_mismatch: u32,
+    /// A `SensorFrame` that replaced an open tick's collection (a duplicate, or the previous
+    /// tick's `EndOfTick` was lost).
+    pub sensor_frames_replaced: u32,
+    /// BSMs dropped because the inbox was full.
+    pub dropped_bsms: u32,
+    /// CPMs dropped because the inbox was full.
+    pub dropped_cpms: u32,
+}
+
+impl ObuCounters {
+    /// Every kind of refused frame or message, summed (saturating).
+    pub fn rejected(&self) -> u32 {
+        [
+            self.truncated,
+            self.bad_magic,
+            self.unsupported_version,
+            self.too_long,
+            self.bad_crc,
+            self.bad_payload,
+            self.isotp_refused,
+            self.unexpected_messages,
+        ]
+        .iter()
+        .fold(0u32, |sum, &n| sum.saturating_add(n))
+    }
 }
 
 /// The decision of one tick as reported to the host.
@@ -71,21 +132,6 @@ pub struct DecisionReport {
     pub cells: [Category; CELLS],
     /// How the tick continued the state window.
     pub continuity: Continuity,
-}
-
-impl From<&TickOutcome> for DecisionReport {
-    fn from(o: &TickOutcome) -> Self {
-        DecisionReport {
-            tick: o.tick,
-            action: o.action,
-            q_raw: o.q.raw,
-            q: o.q.q,
-            q_f32: o.q_f32,
-            psi: o.psi,
-            cells: o.cells,
-            continuity: o.continuity,
-        }
-    }
 }
 
 /// An OBU-side problem with one tick's inputs.

@@ -10,8 +10,9 @@
 use core::fmt::Write;
 
 use civs_firmware::config::MAX_RECEIVED_BSMS;
+use civs_firmware::obu::{Inbox, InboxEvent};
 use civs_firmware::policy::{assemble_cpm, decide, Action, Decision, TickInputs};
-use civs_firmware::wire::{self, Fault, FrameError, Inbox, InboxEvent};
+use civs_firmware::wire::{self, Fault, FrameError};
 
 use crate::record::{Cost, Record, Verdict};
 use crate::Meter;
@@ -132,7 +133,7 @@ pub fn run(
             wire::decode(rest).map_err(|error| ReplayError::Frame { offset, error })?;
         match inbox.accept(message) {
             InboxEvent::Stored => open = true,
-            InboxEvent::Reset | InboxEvent::Ping { .. } => {}
+            InboxEvent::Reset | InboxEvent::Ping { .. } | InboxEvent::GetCounters => {}
             InboxEvent::Fault(fault) => return Err(ReplayError::Fault { offset, fault }),
             InboxEvent::TickReady { .. } => {
                 if let Some(fault) = inbox.faults().next() {

@@ -98,7 +98,7 @@ fn stage_by_stage_replay_equals_decision_tick() {
     let mut inbox = Box::new(ReplayInbox::new());
     let mut outcomes = Vec::new();
     for m in messages {
-        if let wire::InboxEvent::TickReady { .. } = inbox.accept(m) {
+        if let civs_firmware::obu::InboxEvent::TickReady { .. } = inbox.accept(m) {
             outcomes.push(reference.tick(&inbox.inputs().unwrap()));
         }
     }

@@ -12,7 +12,7 @@ use crate::config::{MAX_RECEIVED_BSMS, MAX_RECEIVED_CPMS};
 use crate::messages::{Bsm, Cpm, ObjectList};
 use crate::policy::TickInputs;
 
-use super::message::{Fault, FaultKind, WireMessage};
+use crate::wire::{Fault, FaultKind, WireMessage};
 
 /// What [`Inbox::accept`] made of a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -31,6 +31,8 @@ pub enum InboxEvent {
         /// Nonce to echo.
         nonce: u32,
     },
+    /// The host asked for the session's counters.
+    GetCounters,
     /// The message could not be used; answer with this fault.
     Fault(Fault),
 }
@@ -114,10 +116,12 @@ impl<const B: usize, const C: usize> Inbox<B, C> {
                 InboxEvent::Reset
             }
             WireMessage::Ping { nonce } => InboxEvent::Ping { nonce },
+            WireMessage::GetCounters => InboxEvent::GetCounters,
             WireMessage::Decision(_)
             | WireMessage::TransmitCpm(_)
             | WireMessage::Fault(_)
-            | WireMessage::Pong { .. } => InboxEvent::Fault(Fault {
+            | WireMessage::Pong { .. }
+            | WireMessage::Counters(_) => InboxEvent::Fault(Fault {
                 tick: open_tick,
                 kind: FaultKind::UnexpectedMessage,
             }),
@@ -138,6 +142,12 @@ impl<const B: usize, const C: usize> Inbox<B, C> {
             bsms: &self.bsms,
             cpms: &self.cpms,
         })
+    }
+
+    /// Whether a `SensorFrame` has opened a tick that has not been decided yet (a new
+    /// `SensorFrame` now would discard its collection).
+    pub fn is_collecting(&self) -> bool {
+        self.sensor.is_some() && !self.ready
     }
 
     /// Overflow faults of the collected tick (at most one for BSMs and one for CPMs).
