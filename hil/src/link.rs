@@ -149,52 +149,53 @@ impl ObuLink {
         self.send_raw(&ping)?;
         let started = Instant::now();
         loop {
-            let Some(left) = self
-                .timeout
-                .checked_sub(started.elapsed())
-                .filter(|d| !d.is_zero())
-            else {
-                return Err(self.timed_out());
-            };
-            self.socket
-                .set_read_timeout(Some(left))
-                .map_err(|e| self.io(e))?;
-            let n = match self.socket.recv(&mut self.buf) {
-                Ok(n) => n,
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
-                    ) =>
-                {
-                    return Err(self.timed_out())
-                }
-                Err(e) => return Err(self.io(e)),
-            };
-            let datagram = self.buf.get(..n).unwrap_or(&[]);
-            let message = match wire::decode(datagram) {
-                Ok((m, used)) if used == n => m,
-                Ok((_, used)) => {
-                    return Err(LinkError::BadReply {
-                        name: self.name.clone(),
-                        addr: self.addr,
-                        source: FrameError::TrailingBytes { unused: n - used },
-                    })
-                }
-                Err(source) => {
-                    return Err(LinkError::BadReply {
-                        name: self.name.clone(),
-                        addr: self.addr,
-                        source,
-                    })
-                }
-            };
-            match message {
+            let left = self.timeout.saturating_sub(started.elapsed());
+            match self.recv_within(left)? {
                 WireMessage::Pong { nonce: n } if n == nonce => return Ok(()),
                 // A late answer to an earlier barrier.
                 WireMessage::Pong { .. } => {}
                 other => replies.push(other),
             }
+        }
+    }
+
+    /// The next message from the OBU, waiting at most the link's timeout.
+    pub fn recv(&mut self) -> Result<WireMessage, LinkError> {
+        self.recv_within(self.timeout)
+    }
+
+    fn recv_within(&mut self, left: Duration) -> Result<WireMessage, LinkError> {
+        if left.is_zero() {
+            return Err(self.timed_out());
+        }
+        self.socket
+            .set_read_timeout(Some(left))
+            .map_err(|e| self.io(e))?;
+        let n = match self.socket.recv(&mut self.buf) {
+            Ok(n) => n,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) =>
+            {
+                return Err(self.timed_out())
+            }
+            Err(e) => return Err(self.io(e)),
+        };
+        let datagram = self.buf.get(..n).unwrap_or(&[]);
+        match wire::decode(datagram) {
+            Ok((m, used)) if used == n => Ok(m),
+            Ok((_, used)) => Err(LinkError::BadReply {
+                name: self.name.clone(),
+                addr: self.addr,
+                source: FrameError::TrailingBytes { unused: n - used },
+            }),
+            Err(source) => Err(LinkError::BadReply {
+                name: self.name.clone(),
+                addr: self.addr,
+                source,
+            }),
         }
     }
 

@@ -31,6 +31,9 @@ pub enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// Host-in-the-loop: some vehicles' decisions made by `civs-obu` processes over the wire,
+    /// each checked against the in-process firmware (non-zero exit on any mismatch).
+    Hil(crate::hil::HilArgs),
     /// Chart the metrics of one or more runs (their output directories) side by side.
     Plot(PlotArgs),
     /// Print the default configuration: every key of `--config` files with its default value,
@@ -155,6 +158,9 @@ pub enum BenchCommand {
         #[command(flatten)]
         run: RunArgs,
     },
+    /// UDP round trips host ↔ one civs-obu (loopback, or --connect across a veth pair):
+    /// p50/p99/p99.9 and decisions per second.
+    Udp(crate::hil::bench::BenchUdpArgs),
 }
 
 /// `civs plot`.
@@ -175,7 +181,11 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
         Command::Bench {
             what: BenchCommand::Sim { run },
         } => bench_sim(&run),
+        Command::Bench {
+            what: BenchCommand::Udp(args),
+        } => crate::hil::bench::main(&args),
         Command::Plot(args) => crate::plot::plot(&args.runs, &args.out),
+        Command::Hil(args) => crate::hil::main(&args),
         Command::Defaults => {
             print_out(&format!(
                 "{DEFAULTS_HEADER}{}",

@@ -207,9 +207,10 @@ pub enum ConfigError {
         /// What is allowed.
         allowed: String,
     },
-    /// A section's own check failed; the message names the key and the allowed values.
-    #[error("{0}")]
-    Section(String),
+    /// A section's own check failed; its error (kept as the source) names the key and the
+    /// allowed values.
+    #[error(transparent)]
+    Section(Box<dyn std::error::Error + Send + Sync + 'static>),
     /// The configuration could not be written.
     #[error("cannot serialise the configuration: {0}")]
     Serialise(String),
@@ -293,16 +294,16 @@ impl RunConfig {
                 value,
                 allowed,
             } => invalid(&format!("etsi.{key}"), value, allowed),
-            other => ConfigError::Section(other.to_string()),
+            other => ConfigError::Section(Box::new(other)),
         })?;
         self.obu.validate()?;
         // Their messages name the key (`sensors.…`, `channel.…`) and the allowed values.
         self.sensors
             .validate()
-            .map_err(|e| ConfigError::Section(e.to_string()))?;
+            .map_err(|e| ConfigError::Section(Box::new(e)))?;
         self.channel
             .validate()
-            .map_err(|e| ConfigError::Section(e.to_string()))?;
+            .map_err(|e| ConfigError::Section(Box::new(e)))?;
         let m = &self.metrics;
         if !(m.eval_radius_m > 0.0 && m.eval_radius_m.is_finite()) {
             return Err(invalid(

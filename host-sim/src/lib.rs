@@ -7,6 +7,7 @@
 pub mod channel;
 pub mod cli;
 pub mod config;
+pub mod hil;
 pub mod map;
 pub mod metrics;
 pub mod plot;

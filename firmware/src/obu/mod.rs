@@ -13,6 +13,7 @@
 //! Nothing here knows sockets, threads or clocks: the transports hand in bytes and the host's
 //! messages carry the tick numbers.
 
+pub mod can;
 pub mod inbox;
 mod session;
 pub mod stream;

@@ -25,9 +25,19 @@ struct Args {
     /// Serve over UDP on this address (`127.0.0.1:0`: any free port), one frame per datagram.
     #[arg(long, value_name = "ADDR")]
     udp: Option<String>,
-    /// Serve over SocketCAN on this interface (ISO-TP over CAN FD). Needs a kernel with AF_CAN.
+    /// Serve over SocketCAN on this interface (ISO-TP; classic 8-byte CAN, or 64-byte CAN FD
+    /// with --fd). Needs a kernel with AF_CAN (`ip link add vcan0 type vcan`).
     #[arg(long, value_name = "IFACE", conflicts_with = "udp")]
     can: Option<String>,
+    /// With --can: CAN FD frames of 64 bytes instead of classic 8-byte CAN.
+    #[arg(long, requires = "can")]
+    fd: bool,
+    /// With --can: the identifier the host sends on (11-bit, hex accepted as 0x…).
+    #[arg(long, value_name = "ID", default_value = "0x7A0", value_parser = parse_id)]
+    can_rx: u16,
+    /// With --can: the identifier the OBU answers on.
+    #[arg(long, value_name = "ID", default_value = "0x7A8", value_parser = parse_id)]
+    can_tx: u16,
     /// Name in messages.
     #[arg(long, default_value = "civs-obu")]
     name: String,
@@ -60,10 +70,7 @@ fn main() -> anyhow::Result<()> {
         });
     }
     if let Some(iface) = &args.can {
-        anyhow::bail!(
-            "{}: --can {iface}: the SocketCAN transport is not built into this civs-obu yet",
-            args.name
-        );
+        return serve_can(&args, iface, &mut session);
     }
     let Some(bind) = &args.udp else {
         anyhow::bail!("{}: give a transport: --udp ADDR or --can IFACE", args.name);
@@ -77,4 +84,70 @@ fn main() -> anyhow::Result<()> {
     civs_hil::udp::serve(&socket, &mut session, None)
         .with_context(|| format!("{}: serving UDP {local}", args.name))?;
     Ok(())
+}
+
+fn parse_id(text: &str) -> Result<u16, String> {
+    let t = text.trim();
+    let value = match t.strip_prefix("0x").or_else(|| t.strip_prefix("0X")) {
+        Some(hex) => u16::from_str_radix(hex, 16),
+        None => t.parse::<u16>(),
+    }
+    .map_err(|e| format!("`{text}` is not a CAN identifier: {e}"))?;
+    if value > 0x7FF {
+        return Err(format!("{text} is beyond the 11-bit identifiers (0x7FF)"));
+    }
+    Ok(value)
+}
+
+#[cfg(target_os = "linux")]
+fn serve_can(args: &Args, iface: &str, session: &mut Session<'_>) -> anyhow::Result<()> {
+    use civs_firmware::obu::can::{CanLink, CanLinkError};
+    use civs_firmware::wire::isotp::CanFormat;
+    use embedded_can::{Id, StandardId};
+    use socketcan::Socket;
+
+    let id = |v: u16| StandardId::new(v).map(Id::Standard);
+    let (Some(rx), Some(tx)) = (id(args.can_rx), id(args.can_tx)) else {
+        anyhow::bail!("{}: CAN identifiers must be 11-bit", args.name);
+    };
+    let mut delay = |us: u32| std::thread::sleep(std::time::Duration::from_micros(u64::from(us)));
+    let name = &args.name;
+    let ready = |kind: &str| -> anyhow::Result<()> {
+        let mut stdout = std::io::stdout();
+        writeln!(stdout, "civs-obu ready {kind} {iface}")?;
+        stdout.flush()?;
+        Ok(())
+    };
+    macro_rules! serve {
+        ($socket:expr, $format:expr, $kind:expr) => {{
+            let mut socket = $socket.with_context(|| {
+                format!("{name}: cannot open CAN interface {iface} (does this kernel have AF_CAN?)")
+            })?;
+            let mut link = CanLink::new($format, rx, tx);
+            ready($kind)?;
+            loop {
+                match link.poll(session, &mut socket, &mut delay) {
+                    Ok(()) => {}
+                    Err(CanLinkError::Bus(socketcan::Error::Io(e))) => {
+                        return Err(anyhow::Error::new(e).context(format!("{name}: CAN {iface}")));
+                    }
+                    // Error frames, refused flow control: reported, and the OBU goes on.
+                    Err(e) => eprintln!("{name}: CAN {iface}: {e}"),
+                }
+            }
+        }};
+    }
+    if args.fd {
+        serve!(socketcan::CanFdSocket::open(iface), CanFormat::Fd, "can-fd")
+    } else {
+        serve!(socketcan::CanSocket::open(iface), CanFormat::Classic, "can")
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn serve_can(args: &Args, iface: &str, _: &mut Session<'_>) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "{}: --can {iface}: SocketCAN exists on Linux only",
+        args.name
+    )
 }

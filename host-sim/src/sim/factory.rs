@@ -17,7 +17,13 @@ pub enum ProtocolFactory<'a> {
     Etsi(Box<Etsi>),
     /// The firmware's DQN on a validated model.
     Drl(ObuConfig, Box<Model<'a>>),
+    /// Built by a closure, called once per new vehicle in vehicle order (`civs hil`'s remote
+    /// OBUs).
+    Custom(CustomFactory<'a>),
 }
+
+/// A closure that builds one vehicle's protocol.
+pub type CustomFactory<'a> = std::sync::Arc<dyn Fn() -> Box<dyn Protocol + 'a> + Send + Sync + 'a>;
 
 impl<'a> ProtocolFactory<'a> {
     /// The factory for `kind`; `model` is needed for [`ProtocolKind::Drl`] only.
@@ -44,6 +50,7 @@ impl<'a> ProtocolFactory<'a> {
             ProtocolFactory::Periodic => Box::new(Periodic::new()),
             ProtocolFactory::Etsi(fresh) => Box::new(fresh.as_ref().clone()),
             ProtocolFactory::Drl(obu, model) => Box::new(Drl::new(*obu, **model)),
+            ProtocolFactory::Custom(make) => make(),
         }
     }
 }

@@ -16,7 +16,7 @@ mod output;
 mod run;
 mod scenario;
 
-pub use factory::ProtocolFactory;
+pub use factory::{CustomFactory, ProtocolFactory};
 pub use output::{write_outputs, OutputError, RunReport};
 pub use run::{run, run_in_world, RunResult};
 pub use scenario::{build_world, World};
