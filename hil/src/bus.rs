@@ -179,3 +179,44 @@ impl embedded_can::blocking::Can for BusEnd {
         s.queues[self.side].pop_front().ok_or(BusError::Timeout)
     }
 }
+
+/// An OBU session on a thread, served on `end` of an in-memory bus until `stop` is set and the
+/// bus is quiet for the end's timeout: the CAN path of `civs hil --transport can --can-iface
+/// mem` and of the tests. The OBU asks for blocks of `block_size` consecutive frames (0: all).
+/// Returns the session's counters.
+pub fn spawn_obu(
+    blob: Arc<Vec<u8>>,
+    format: civs_firmware::wire::isotp::CanFormat,
+    mut end: BusEnd,
+    ids: (Id, Id),
+    block_size: u8,
+    float_check: bool,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<Result<civs_firmware::wire::ObuCounters, String>> {
+    use civs_firmware::obu::can::{CanLink, CanLinkError};
+    use civs_firmware::obu::Session;
+    use civs_firmware::policy::Decision;
+    std::thread::spawn(move || {
+        let mut decision =
+            Decision::from_blob(civs_firmware::config::ObuConfig::PAPER, blob.as_slice())
+                .map_err(|e| e.to_string())?;
+        decision.set_float_check(float_check);
+        let mut session: Box<Session<'_>> = Box::new(Session::new(decision));
+        let (host_to_obu, obu_to_host) = ids;
+        let mut link =
+            CanLink::new(format, host_to_obu, obu_to_host).with_flow_control(block_size, 0);
+        let mut delay = |us: u32| std::thread::sleep(Duration::from_micros(u64::from(us)));
+        loop {
+            match link.poll(&mut session, &mut end, &mut delay) {
+                Err(CanLinkError::Bus(BusError::Timeout))
+                    if stop.load(std::sync::atomic::Ordering::SeqCst) =>
+                {
+                    break
+                }
+                // Quiet, a refused flow control: counted where it applies; the OBU goes on.
+                Ok(()) | Err(_) => {}
+            }
+        }
+        Ok(*session.counters())
+    })
+}

@@ -1,6 +1,8 @@
 //! The host's end of ISO-TP over CAN (any `embedded-can` bus: the in-memory [`crate::bus`] in
 //! tests, SocketCAN on Linux), and the OBU's SocketCAN loop.
 
+use std::collections::VecDeque;
+
 use embedded_can::blocking::Can;
 use embedded_can::{Frame, Id};
 
@@ -31,6 +33,8 @@ pub struct IsoTpHost {
     rx: Id,
     tx: Id,
     reassembler: Reassembler,
+    /// Messages completed while the host was sending (full duplex), oldest first.
+    inbox: VecDeque<Result<WireMessage, FrameError>>,
 }
 
 impl IsoTpHost {
@@ -41,7 +45,27 @@ impl IsoTpHost {
             rx,
             tx,
             reassembler: Reassembler::new(),
+            inbox: VecDeque::new(),
         }
+    }
+
+    /// Take one data frame from the OBU: reassemble, answer flow control, queue a complete
+    /// message.
+    fn take<C: Can>(&mut self, can: &mut C, data: &[u8]) -> Result<(), CanHostError<C::Error>> {
+        let pushed = match self.reassembler.push(data) {
+            Ok(Some(payload)) => Ok(Some(wire::decode(payload).map(|(m, _)| m))),
+            Ok(None) => Ok(None),
+            Err(e) => Err(e),
+        };
+        if let Some(fc) = self.reassembler.flow_control_due() {
+            let fc = C::Frame::new(self.tx, fc.to_frame().bytes())
+                .ok_or_else(|| CanHostError::Send("frame refused by the driver".into()))?;
+            can.transmit(&fc).map_err(CanHostError::Bus)?;
+        }
+        if let Some(message) = pushed? {
+            self.inbox.push_back(message);
+        }
+        Ok(())
     }
 
     /// Send one message, waiting for the OBU's flow control (STmin honoured by sleeping).
@@ -53,8 +77,17 @@ impl IsoTpHost {
         let mut out = vec![0u8; MAX_FRAME];
         let len = wire::encode(message, &mut out).map_err(|e| CanHostError::Send(e.to_string()))?;
         out.truncate(len);
+        self.send_bytes(can, &out)
+    }
+
+    /// Send one wire frame as it is (possibly damaged on purpose by fault injection).
+    pub fn send_bytes<C: Can>(
+        &mut self,
+        can: &mut C,
+        bytes: &[u8],
+    ) -> Result<(), CanHostError<C::Error>> {
         let mut t =
-            Transfer::new(self.format, &out).map_err(|e| CanHostError::Send(e.to_string()))?;
+            Transfer::new(self.format, bytes).map_err(|e| CanHostError::Send(e.to_string()))?;
         loop {
             match t.next_step() {
                 SendStep::Frame { frame, gap_us } => {
@@ -67,8 +100,13 @@ impl IsoTpHost {
                 }
                 SendStep::AwaitFlowControl => {
                     let f = can.receive().map_err(CanHostError::Bus)?;
-                    if f.id() == self.rx && f.data().first().is_some_and(|p| p >> 4 == 3) {
+                    if f.id() != self.rx {
+                        continue;
+                    }
+                    if f.data().first().is_some_and(|p| p >> 4 == 3) {
                         t.on_flow_control(f.data())?;
+                    } else {
+                        self.take(can, f.data())?;
                     }
                 }
                 SendStep::Done => return Ok(()),
@@ -80,22 +118,82 @@ impl IsoTpHost {
     /// control.
     pub fn receive<C: Can>(&mut self, can: &mut C) -> Result<WireMessage, CanHostError<C::Error>> {
         loop {
+            if let Some(m) = self.inbox.pop_front() {
+                return Ok(m?);
+            }
             let f = can.receive().map_err(CanHostError::Bus)?;
-            if f.id() != self.rx {
+            // Stray flow control (nothing being sent) and other identifiers are ignored.
+            if f.id() != self.rx || f.data().first().is_some_and(|p| p >> 4 == 3) {
                 continue;
             }
-            let done = match self.reassembler.push(f.data()) {
-                Ok(Some(payload)) => Some(wire::decode(payload).map(|(m, _)| m)),
-                Ok(None) => None,
-                Err(e) => return Err(e.into()),
-            };
-            if let Some(fc) = self.reassembler.flow_control_due() {
-                let fc = C::Frame::new(self.tx, fc.to_frame().bytes())
-                    .ok_or_else(|| CanHostError::Send("frame refused by the driver".into()))?;
-                can.transmit(&fc).map_err(CanHostError::Bus)?;
-            }
-            if let Some(m) = done {
-                return Ok(m?);
+            self.take(can, f.data())?;
+        }
+    }
+}
+
+/// One OBU over CAN as `civs hil` sees it: ISO-TP on its identifier pair, a `Ping`/`Pong`
+/// barrier after each tick; the bus driver's receive timeout is the OBU's timeout.
+pub struct CanObuLink<C> {
+    name: String,
+    place: String,
+    can: C,
+    host: IsoTpHost,
+    nonce: u32,
+}
+
+impl<C: Can> CanObuLink<C> {
+    /// A link on `can`, sending on `to_obu` and receiving on `from_obu`.
+    pub fn new(
+        name: &str,
+        place: &str,
+        can: C,
+        format: CanFormat,
+        to_obu: Id,
+        from_obu: Id,
+    ) -> Self {
+        CanObuLink {
+            name: name.into(),
+            place: place.into(),
+            can,
+            host: IsoTpHost::new(format, from_obu, to_obu),
+            nonce: 0,
+        }
+    }
+}
+
+impl<C> crate::link::Link for CanObuLink<C>
+where
+    C: Can + Send,
+    C::Error: Send + Sync + 'static,
+{
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn place(&self) -> String {
+        self.place.clone()
+    }
+
+    fn exchange(&mut self, frames: &[Vec<u8>]) -> Result<Vec<WireMessage>, crate::LinkError> {
+        let fail = |e: CanHostError<C::Error>| crate::LinkError::Can {
+            name: self.name.clone(),
+            addr: self.place.clone(),
+            source: Box::new(e),
+        };
+        let mut replies = Vec::new();
+        for f in frames {
+            self.host.send_bytes(&mut self.can, f).map_err(fail)?;
+        }
+        self.nonce = self.nonce.wrapping_add(1);
+        let nonce = self.nonce;
+        self.host
+            .send(&mut self.can, &WireMessage::Ping { nonce })
+            .map_err(fail)?;
+        loop {
+            match self.host.receive(&mut self.can).map_err(fail)? {
+                WireMessage::Pong { nonce: n } if n == nonce => return Ok(replies),
+                WireMessage::Pong { .. } => {}
+                other => replies.push(other),
             }
         }
     }

@@ -20,5 +20,5 @@ pub mod process;
 pub mod udp;
 
 pub use faults::{FaultInjector, FaultSpec, FaultSpecError, InjectedCounts};
-pub use link::{LinkError, ObuLink};
+pub use link::{Link, LinkError, ObuLink};
 pub use process::{default_obu_binary, ObuProcess, SpawnError};

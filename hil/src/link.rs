@@ -46,6 +46,17 @@ pub enum LinkError {
         /// Why it is not a frame.
         source: FrameError,
     },
+    /// The CAN link failed (bus error or timeout, ISO-TP refusal).
+    #[error("OBU {name} ({addr}) over CAN")]
+    Can {
+        /// The OBU's name.
+        name: String,
+        /// Its bus and identifiers.
+        addr: String,
+        /// What failed.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// A message could not be framed (a firmware bug).
     #[error("a message for OBU {name} could not be framed: {source}")]
     Encode {
@@ -54,6 +65,54 @@ pub enum LinkError {
         /// Why.
         source: wire::EncodeError,
     },
+}
+
+/// The host's end of one OBU over any transport: what `civs hil` needs of it.
+pub trait Link: Send {
+    /// The OBU's name.
+    fn name(&self) -> &str;
+    /// Where it is (an address, a bus and identifiers).
+    fn place(&self) -> String;
+    /// Send a tick's frames in order and return every message the OBU sent meanwhile, up to a
+    /// `Ping`/`Pong` barrier (the `Pong`s left out).
+    fn exchange(&mut self, frames: &[Vec<u8>]) -> Result<Vec<WireMessage>, LinkError>;
+    /// Tell the OBU to forget its state window, and wait until it has.
+    fn reset(&mut self) -> Result<(), LinkError> {
+        let reset = frame_of(self.name(), &WireMessage::Reset)?;
+        self.exchange(&[reset]).map(|_| ())
+    }
+    /// The OBU session's counters.
+    fn counters(&mut self) -> Result<Option<ObuCounters>, LinkError> {
+        let ask = frame_of(self.name(), &WireMessage::GetCounters)?;
+        let replies = self.exchange(&[ask])?;
+        Ok(replies.into_iter().find_map(|m| match m {
+            WireMessage::Counters(c) => Some(c),
+            _ => None,
+        }))
+    }
+}
+
+/// `message` framed, for OBU `name` (named in the error).
+pub fn frame_of(name: &str, message: &WireMessage) -> Result<Vec<u8>, LinkError> {
+    let mut out = vec![0u8; MAX_FRAME];
+    let len = wire::encode(message, &mut out).map_err(|source| LinkError::Encode {
+        name: name.into(),
+        source,
+    })?;
+    out.truncate(len);
+    Ok(out)
+}
+
+impl Link for ObuLink {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn place(&self) -> String {
+        self.addr.to_string()
+    }
+    fn exchange(&mut self, frames: &[Vec<u8>]) -> Result<Vec<WireMessage>, LinkError> {
+        ObuLink::exchange(self, frames)
+    }
 }
 
 /// One OBU as the host sees it.
@@ -108,13 +167,7 @@ impl ObuLink {
 
     /// Frame `message` into a datagram.
     pub fn frame(&self, message: &WireMessage) -> Result<Vec<u8>, LinkError> {
-        let mut out = vec![0u8; MAX_FRAME];
-        let len = wire::encode(message, &mut out).map_err(|source| LinkError::Encode {
-            name: self.name.clone(),
-            source,
-        })?;
-        out.truncate(len);
-        Ok(out)
+        frame_of(&self.name, message)
     }
 
     /// Send one datagram as it is.
@@ -209,19 +262,11 @@ impl ObuLink {
 
     /// Tell the OBU to forget its state window (a new vehicle or scenario).
     pub fn reset(&mut self) -> Result<(), LinkError> {
-        let reset = self.frame(&WireMessage::Reset)?;
-        self.send_raw(&reset)?;
-        let mut replies = Vec::new();
-        self.barrier(&mut replies)
+        Link::reset(self)
     }
 
     /// The OBU session's counters.
     pub fn counters(&mut self) -> Result<Option<ObuCounters>, LinkError> {
-        let ask = self.frame(&WireMessage::GetCounters)?;
-        let replies = self.exchange(&[ask])?;
-        Ok(replies.into_iter().find_map(|m| match m {
-            WireMessage::Counters(c) => Some(c),
-            _ => None,
-        }))
+        Link::counters(self)
     }
 }

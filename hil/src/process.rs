@@ -10,6 +10,9 @@ use std::time::Duration;
 
 /// The first line `civs-obu` prints once its socket is bound: this prefix, then the address.
 pub const READY_PREFIX: &str = "civs-obu ready udp ";
+/// The start of every ready line: `civs-obu ready KIND PLACE` (`udp ADDR`, `can IFACE`,
+/// `can-fd IFACE`).
+pub const READY: &str = "civs-obu ready ";
 
 /// How long a starting `civs-obu` may take to bind (it validates the model first).
 pub const START_TIMEOUT: Duration = Duration::from_secs(20);
@@ -39,7 +42,9 @@ pub enum SpawnError {
 #[derive(Debug)]
 pub struct ObuProcess {
     name: String,
-    addr: SocketAddr,
+    /// What follows `civs-obu ready ` on its first line.
+    place: String,
+    addr: Option<SocketAddr>,
     child: Child,
 }
 
@@ -61,14 +66,35 @@ pub fn default_obu_binary() -> PathBuf {
 
 impl ObuProcess {
     /// Start `program` (usually [`default_obu_binary`]) as OBU `name` on `model`, bound to
-    /// `bind` (`127.0.0.1:0` for any free port), with `extra` arguments; `prefix` runs it under
-    /// another program (`ip netns exec NS`). Waits until it is ready.
+    /// UDP `bind` (`127.0.0.1:0` for any free port), with `extra` arguments; `prefix` runs it
+    /// under another program (`ip netns exec NS`). Waits until it is ready.
     pub fn spawn(
         program: &Path,
         prefix: &[String],
         name: &str,
         model: &Path,
         bind: &str,
+        extra: &[String],
+    ) -> Result<ObuProcess, SpawnError> {
+        let transport = ["--udp".to_string(), bind.to_string()];
+        let p = Self::spawn_on(program, prefix, name, model, &transport, extra)?;
+        if p.addr.is_none() {
+            return Err(SpawnError::NotReady {
+                name: name.into(),
+                why: format!("its ready line names no UDP address: {:?}", p.place),
+            });
+        }
+        Ok(p)
+    }
+
+    /// Start `program` as OBU `name` with `transport` arguments (`--udp ADDR`, `--can IFACE
+    /// …`); waits for its ready line.
+    pub fn spawn_on(
+        program: &Path,
+        prefix: &[String],
+        name: &str,
+        model: &Path,
+        transport: &[String],
         extra: &[String],
     ) -> Result<ObuProcess, SpawnError> {
         let (exe, args): (PathBuf, Vec<String>) = match prefix.split_first() {
@@ -85,8 +111,7 @@ impl ObuProcess {
             .arg(name)
             .arg("--model")
             .arg(model)
-            .arg("--udp")
-            .arg(bind)
+            .args(transport)
             .arg("--exit-with-parent")
             .args(extra)
             .stdin(Stdio::piped())
@@ -124,11 +149,8 @@ impl ObuProcess {
                 )));
             }
         };
-        let addr = line
-            .trim()
-            .strip_prefix(READY_PREFIX)
-            .and_then(|a| a.parse::<SocketAddr>().ok());
-        let Some(addr) = addr else {
+        let place = line.trim().strip_prefix(READY).map(str::to_string);
+        let Some(place) = place else {
             let status = child.try_wait().ok().flatten();
             let _ = child.kill();
             let _ = child.wait();
@@ -137,8 +159,12 @@ impl ObuProcess {
                 None => format!("printed {:?} instead of its ready line", line.trim()),
             }));
         };
+        let addr = place
+            .strip_prefix("udp ")
+            .and_then(|a| a.parse::<SocketAddr>().ok());
         Ok(ObuProcess {
             name: name.into(),
+            place,
             addr,
             child,
         })
@@ -149,9 +175,15 @@ impl ObuProcess {
         &self.name
     }
 
-    /// Where it listens.
+    /// Where it listens, over UDP (the unspecified address for an OBU on another transport).
     pub fn addr(&self) -> SocketAddr {
         self.addr
+            .unwrap_or_else(|| SocketAddr::from(([0, 0, 0, 0], 0)))
+    }
+
+    /// Where it serves, as its ready line says (`udp 127.0.0.1:40000`, `can vcan0`).
+    pub fn place(&self) -> &str {
+        &self.place
     }
 
     /// Its process id.

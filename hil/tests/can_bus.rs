@@ -9,8 +9,6 @@ use std::time::Duration;
 
 use civs_firmware::config::ObuConfig;
 use civs_firmware::messages::{Bsm, ObjectClass, ObjectList, PerceivedObject, Pose};
-use civs_firmware::obu::can::{CanLink, CanLinkError};
-use civs_firmware::obu::Session;
 use civs_firmware::policy::{Decision, TickInputs};
 use civs_firmware::wire::isotp::CanFormat;
 use civs_firmware::wire::{DecisionReport, ObuCounters, WireMessage};
@@ -65,36 +63,22 @@ fn tick_messages(tick: u32) -> [WireMessage; 2] {
     ]
 }
 
-/// Run an OBU on `obu_end` in a thread until `done` is set and its bus goes quiet; returns its
-/// counters.
 fn spawn_obu(
     blob: Vec<u8>,
     format: CanFormat,
-    mut obu_end: BusEnd,
+    obu_end: BusEnd,
     block_size: u8,
     done: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<ObuCounters> {
-    std::thread::spawn(move || {
-        let decision = Decision::from_blob(ObuConfig::PAPER, &blob).unwrap();
-        let mut session: Box<Session<'_>> = Box::new(Session::new(decision));
-        let (host_to_obu, obu_to_host) = ids();
-        let mut link =
-            CanLink::new(format, host_to_obu, obu_to_host).with_flow_control(block_size, 0);
-        loop {
-            match link.poll(&mut session, &mut obu_end, &mut |us| {
-                std::thread::sleep(Duration::from_micros(u64::from(us)))
-            }) {
-                Ok(()) => {}
-                // Quiet for the receive timeout (or a flow control lost): stop once the host
-                // is done, else go on.
-                Err(CanLinkError::Bus(BusError::Timeout)) if done.load(Ordering::SeqCst) => break,
-                Err(CanLinkError::Bus(BusError::Timeout)) => {}
-                // Refused flow control or the like: counted where it applies; go on.
-                Err(_) => {}
-            }
-        }
-        *session.counters()
-    })
+) -> std::thread::JoinHandle<Result<ObuCounters, String>> {
+    civs_hil::bus::spawn_obu(
+        Arc::new(blob),
+        format,
+        obu_end,
+        ids(),
+        block_size,
+        false,
+        done,
+    )
 }
 
 fn direct(blob: &[u8], ticks: u32) -> Vec<DecisionReport> {
@@ -137,7 +121,7 @@ fn clean_run(format: CanFormat, block_size: u8) {
         }
     }
     done.store(true, Ordering::SeqCst);
-    let counters = obu.join().unwrap();
+    let counters = obu.join().unwrap().unwrap();
     assert_eq!(got, direct(&blob, 4));
     assert_eq!((counters.decisions, counters.rejected()), (4, 0));
 }
@@ -145,7 +129,7 @@ fn clean_run(format: CanFormat, block_size: u8) {
 #[test]
 fn four_ticks_over_classic_can_decide_as_decision_tick_does() {
     // A sensor frame of 3 objects is ~100 bytes: a first frame and ~14 consecutive frames, in
-    // blocks of 4 (flow control after each).
+    // blocks of 4 (the OBU's flow control after each).
     clean_run(CanFormat::Classic, 4);
 }
 
@@ -185,7 +169,7 @@ fn a_bus_that_drops_duplicates_and_reorders_frames_never_stops_the_obu() {
     }
     done.store(true, Ordering::SeqCst);
     let counts = host_end.counts();
-    let counters = obu.join().expect("the OBU thread never panics");
+    let counters = obu.join().expect("the OBU thread never panics").unwrap();
     assert!(
         counts.dropped > 0 && counts.duplicated > 0 && counts.reordered > 0,
         "{counts:?}"

@@ -175,3 +175,20 @@ fn an_obu_running_other_weights_is_caught_and_the_command_would_fail() {
         o.mismatch_examples[0]
     );
 }
+
+#[test]
+fn over_classic_can_and_can_fd_the_obus_decide_bit_identically_even_under_faults() {
+    for fd in [false, true] {
+        let mut opts = options(2, 8, 20, "loss=0.1,corrupt=0.05,dup=0.05,reorder=0.05");
+        opts.transport = civs_sim::hil::Transport::Can;
+        opts.can_fd = fd;
+        let report = civs_sim::hil::run(&opts, &mut |_, _| {}).unwrap();
+        assert_eq!(report.ticks, 20);
+        assert_all_checked_and_equal(&report);
+        for o in &report.obus {
+            assert!(o.addr.starts_with("in-memory bus"), "{}", o.addr);
+            assert_eq!(o.ticks, 20, "fd = {fd}: {}", report.describe());
+            assert!(o.decisions_checked > 0);
+        }
+    }
+}

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use civs_hil::FaultSpec;
 use civs_sim::config::RunConfig;
-use civs_sim::hil::{HilOptions, HilReport};
+use civs_sim::hil::{HilOptions, HilReport, Transport};
 
 /// The OBU program cargo built for these tests.
 pub fn obu_binary() -> PathBuf {
@@ -28,6 +28,9 @@ pub fn options(obus: usize, vehicles: usize, ticks: u32, faults: &str) -> HilOpt
         config,
         obus,
         connect: Vec::new(),
+        transport: Transport::Udp,
+        can_iface: "mem".into(),
+        can_fd: false,
         faults: FaultSpec::parse(faults).unwrap(),
         timeout: Duration::from_millis(2000),
         obu_binary: obu_binary(),

@@ -18,8 +18,14 @@ use std::time::Duration;
 
 use clap::Args;
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use civs_firmware::qnet::{BlobError, Plan};
-use civs_hil::{FaultInjector, FaultSpec, ObuLink, ObuProcess, SpawnError};
+use civs_firmware::wire::isotp::CanFormat;
+use civs_hil::bus::BusFaults;
+use civs_hil::can::CanObuLink;
+use civs_hil::{FaultInjector, FaultSpec, Link, ObuLink, ObuProcess, SpawnError};
+use embedded_can::{Id, StandardId};
 
 use crate::cli::RunArgs;
 use crate::config::RunConfig;
@@ -55,6 +61,15 @@ pub struct HilArgs {
     /// Transport to the OBUs.
     #[arg(long, value_enum, default_value_t = Transport::Udp)]
     pub transport: Transport,
+    /// With --transport can: the SocketCAN interface the civs-obu processes and the host share
+    /// (each OBU on its own identifier pair, 0x700 + 2i host → OBU and 0x701 + 2i back), or
+    /// `mem`: one in-memory bus per OBU, the OBU sessions on threads of this process (no
+    /// AF_CAN needed; not separate processes).
+    #[arg(long, value_name = "IFACE", default_value = "mem")]
+    pub can_iface: String,
+    /// With --transport can: 64-byte CAN FD frames instead of classic 8-byte CAN.
+    #[arg(long)]
+    pub fd: bool,
     /// Faults on the host → OBU path, e.g. `loss=0.2,dup=0.05,reorder=0.05,corrupt=0.01`.
     #[arg(long, value_name = "SPEC", default_value = "")]
     pub faults: FaultSpec,
@@ -76,8 +91,15 @@ pub struct HilOptions {
     pub config: RunConfig,
     /// `civs-obu` processes to start.
     pub obus: usize,
-    /// OBUs already running.
+    /// OBUs already running (UDP).
     pub connect: Vec<SocketAddr>,
+    /// How the host reaches the OBUs it starts.
+    pub transport: Transport,
+    /// With [`Transport::Can`]: the SocketCAN interface, or `mem` for in-memory buses with the
+    /// OBU sessions on threads.
+    pub can_iface: String,
+    /// With [`Transport::Can`]: CAN FD frames.
+    pub can_fd: bool,
     /// Faults on the host → OBU path.
     pub faults: FaultSpec,
     /// Wait for each answer at most this long.
@@ -267,38 +289,81 @@ pub fn run(
         Vec::new()
     };
     let mut processes = Vec::with_capacity(options.obus);
-    for i in 0..options.obus {
-        processes.push(ObuProcess::spawn(
-            &options.obu_binary,
-            &[],
-            &format!("obu-{i}"),
-            &model_path,
-            "127.0.0.1:0",
-            &extra,
-        )?);
+    let mut links: Vec<Box<dyn Link>> = Vec::new();
+    let stop_bus_obus = Arc::new(AtomicBool::new(false));
+    let mut bus_obus = Vec::new();
+    match options.transport {
+        Transport::Udp => {
+            for i in 0..options.obus {
+                processes.push(ObuProcess::spawn(
+                    &options.obu_binary,
+                    &[],
+                    &format!("obu-{i}"),
+                    &model_path,
+                    "127.0.0.1:0",
+                    &extra,
+                )?);
+            }
+            for p in &processes {
+                let name = format!("{} (pid {})", p.name(), p.pid());
+                let link = ObuLink::connect(&name, p.addr(), options.timeout)
+                    .map_err(io(format!("cannot open a UDP socket to {name}")))?;
+                links.push(Box::new(link));
+            }
+        }
+        Transport::Can => {
+            let format = if options.can_fd {
+                CanFormat::Fd
+            } else {
+                CanFormat::Classic
+            };
+            let shared_blob = Arc::new(blob.clone());
+            for i in 0..options.obus {
+                let (to_obu, from_obu) = can_ids(i)?;
+                let name = format!("obu-{i}");
+                if options.can_iface == "mem" {
+                    let (host_end, obu_end) =
+                        civs_hil::bus::bus(BusFaults::default(), i as u64, options.timeout);
+                    bus_obus.push(civs_hil::bus::spawn_obu(
+                        Arc::clone(&shared_blob),
+                        format,
+                        obu_end,
+                        (to_obu, from_obu),
+                        0,
+                        options.float_check,
+                        Arc::clone(&stop_bus_obus),
+                    ));
+                    let place = format!(
+                        "in-memory bus {i}, ids {:#x}/{:#x}",
+                        0x700 + 2 * i,
+                        0x701 + 2 * i
+                    );
+                    links.push(Box::new(CanObuLink::new(
+                        &name, &place, host_end, format, to_obu, from_obu,
+                    )));
+                } else {
+                    let (p, link) = socketcan_obu(options, &name, i, &model_path, &extra, format)?;
+                    processes.push(p);
+                    links.push(link);
+                }
+            }
+        }
     }
-    let mut targets: Vec<(String, SocketAddr)> = processes
-        .iter()
-        .map(|p| (format!("{} (pid {})", p.name(), p.pid()), p.addr()))
-        .collect();
-    targets.extend(
-        options
-            .connect
-            .iter()
-            .enumerate()
-            .map(|(i, a)| (format!("remote-{i}"), *a)),
-    );
-    let mut slots = Vec::with_capacity(targets.len());
-    for (index, (name, addr)) in targets.into_iter().enumerate() {
-        let link = ObuLink::connect(&name, addr, options.timeout)
-            .map_err(io(format!("cannot open a UDP socket to {name} at {addr}")))?;
-        let faults = FaultInjector::new(options.faults, config.seed, index as u64);
-        slots.push(ObuSlot {
+    for (i, a) in options.connect.iter().enumerate() {
+        let name = format!("remote-{i}");
+        let link = ObuLink::connect(&name, *a, options.timeout)
+            .map_err(io(format!("cannot open a UDP socket to {name} at {a}")))?;
+        links.push(Box::new(link));
+    }
+    let slots: Vec<ObuSlot> = links
+        .into_iter()
+        .enumerate()
+        .map(|(index, link)| ObuSlot {
             index,
             link,
-            faults,
-        });
-    }
+            faults: FaultInjector::new(options.faults, config.seed, index as u64),
+        })
+        .collect();
     let pool = Arc::new(ObuPool::new(slots));
     let obu = sim::obu_config(&config);
     let float_check = options.float_check;
@@ -327,6 +392,12 @@ pub fn run(
     // The vehicles hand their OBUs back.
     drop(simulation);
     let obus = pool.finish();
+    stop_bus_obus.store(true, Ordering::SeqCst);
+    for t in bus_obus {
+        // Its counters reached the report over the bus already; a thread that failed to start
+        // shows there as a lost OBU.
+        let _ = t.join();
+    }
     Ok(HilReport {
         ticks,
         obus,
@@ -334,15 +405,80 @@ pub fn run(
     })
 }
 
+/// OBU `i`'s identifiers: host → OBU `0x700 + 2i`, OBU → host `0x701 + 2i` (11-bit).
+fn can_ids(i: usize) -> Result<(Id, Id), HilError> {
+    let id = |v: usize| {
+        u16::try_from(v)
+            .ok()
+            .and_then(StandardId::new)
+            .map(Id::Standard)
+    };
+    match (id(0x700 + 2 * i), id(0x701 + 2 * i)) {
+        (Some(a), Some(b)) => Ok((a, b)),
+        _ => Err(HilError::Transport(
+            "can: at most 127 OBUs fit the identifiers 0x700..=0x7FF",
+        )),
+    }
+}
+
+/// A `civs-obu --can IFACE` process and the host's SocketCAN link to it.
+#[cfg(target_os = "linux")]
+fn socketcan_obu(
+    options: &HilOptions,
+    name: &str,
+    i: usize,
+    model: &Path,
+    extra: &[String],
+    format: CanFormat,
+) -> Result<(ObuProcess, Box<dyn Link>), HilError> {
+    use socketcan::Socket;
+    let iface = &options.can_iface;
+    let mut transport = vec![
+        "--can".to_string(),
+        iface.clone(),
+        "--can-rx".into(),
+        format!("{:#x}", 0x700 + 2 * i),
+        "--can-tx".into(),
+        format!("{:#x}", 0x701 + 2 * i),
+    ];
+    if format == CanFormat::Fd {
+        transport.push("--fd".into());
+    }
+    let p = ObuProcess::spawn_on(&options.obu_binary, &[], name, model, &transport, extra)?;
+    let (to_obu, from_obu) = can_ids(i)?;
+    let place = format!("{iface} ids {:#x}/{:#x}", 0x700 + 2 * i, 0x701 + 2 * i);
+    let open_error = |source| HilError::Io {
+        what: format!("cannot open CAN interface {iface} for {name}"),
+        source,
+    };
+    let link: Box<dyn Link> = if format == CanFormat::Fd {
+        let s = socketcan::CanFdSocket::open(iface).map_err(open_error)?;
+        s.set_read_timeout(options.timeout).map_err(open_error)?;
+        Box::new(CanObuLink::new(name, &place, s, format, to_obu, from_obu))
+    } else {
+        let s = socketcan::CanSocket::open(iface).map_err(open_error)?;
+        s.set_read_timeout(options.timeout).map_err(open_error)?;
+        Box::new(CanObuLink::new(name, &place, s, format, to_obu, from_obu))
+    };
+    Ok((p, link))
+}
+
+#[cfg(not(target_os = "linux"))]
+fn socketcan_obu(
+    _: &HilOptions,
+    _: &str,
+    _: usize,
+    _: &Path,
+    _: &[String],
+    _: CanFormat,
+) -> Result<(ObuProcess, Box<dyn Link>), HilError> {
+    Err(HilError::Transport(
+        "can: SocketCAN exists on Linux only; use --can-iface mem",
+    ))
+}
+
 /// `civs hil`: run, print the report; an error when any decision mismatched or an OBU was lost.
 pub fn main(args: &HilArgs) -> anyhow::Result<()> {
-    if args.transport == Transport::Can {
-        return Err(HilError::Transport(
-            "can: the host side of CAN is not written yet (the OBU's ISO-TP session is tested on \
-             an in-memory bus, see docs/hil.md); use --transport udp",
-        )
-        .into());
-    }
     let mut run = args.run.clone();
     run.protocol = Some(ProtocolKind::Drl);
     // `resolve` insists on a model for drl: check the rest with a stand-in path.
@@ -356,6 +492,9 @@ pub fn main(args: &HilArgs) -> anyhow::Result<()> {
         config,
         obus: args.obus,
         connect: args.connect.clone(),
+        transport: args.transport,
+        can_iface: args.can_iface.clone(),
+        can_fd: args.fd,
         faults: args.faults,
         timeout: Duration::from_millis(args.timeout_ms),
         obu_binary: args
@@ -366,11 +505,16 @@ pub fn main(args: &HilArgs) -> anyhow::Result<()> {
     };
     let c = &options.config;
     eprintln!(
-        "civs hil: {}, {} vehicles, {} s; {} OBUs started here + {} connected, over udp; faults: {}{}",
+        "civs hil: {}, {} vehicles, {} s; {} OBUs started here over {} + {} connected over udp; faults: {}{}",
         c.map,
         c.vehicles,
         c.duration,
         options.obus,
+        match (options.transport, options.can_iface.as_str(), options.can_fd) {
+            (Transport::Udp, _, _) => "udp".to_string(),
+            (Transport::Can, "mem", fd) => format!("{} on in-memory buses (sessions on threads)", if fd { "CAN FD" } else { "CAN" }),
+            (Transport::Can, iface, fd) => format!("{} on {iface}", if fd { "CAN FD" } else { "CAN" }),
+        },
         options.connect.len(),
         if options.faults.any() {
             options.faults.to_string()
@@ -396,7 +540,8 @@ pub fn main(args: &HilArgs) -> anyhow::Result<()> {
 }
 
 fn run_with_binary_check(options: &HilOptions) -> anyhow::Result<HilReport> {
-    if options.obus > 0 && !Path::new(&options.obu_binary).exists() {
+    let spawns = options.transport == Transport::Udp || options.can_iface != "mem";
+    if options.obus > 0 && spawns && !Path::new(&options.obu_binary).exists() {
         anyhow::bail!(
             "no civs-obu at {}: build it (`cargo build --release -p civs-hil`) or pass --obu-bin",
             options.obu_binary.display()

@@ -16,7 +16,7 @@ use civs_firmware::obu::Session;
 use civs_firmware::policy::Decision;
 use civs_firmware::qnet::Plan;
 use civs_firmware::wire::{self, FaultKind, ObuCounters, WireMessage};
-use civs_hil::{FaultInjector, InjectedCounts, LinkError, ObuLink};
+use civs_hil::{FaultInjector, InjectedCounts, Link, LinkError};
 
 use crate::protocols::{ObuView, Protocol};
 
@@ -27,8 +27,8 @@ pub const MISMATCH_EXAMPLES: usize = 5;
 pub struct ObuSlot {
     /// Its index among the run's OBUs.
     pub index: usize,
-    /// The link.
-    pub link: ObuLink,
+    /// The link (UDP, CAN).
+    pub link: Box<dyn Link>,
     /// Faults on the host → OBU path.
     pub faults: FaultInjector,
 }
@@ -81,7 +81,7 @@ impl ObuPool {
             .iter()
             .map(|s| ObuStats {
                 name: s.link.name().into(),
-                addr: s.link.addr().to_string(),
+                addr: s.link.place(),
                 ..ObuStats::default()
             })
             .collect();
@@ -178,7 +178,13 @@ fn lose(pool: &ObuPool, index: usize, tick: Option<u32>, e: &LinkError) {
     let when = tick.map_or("when starting a vehicle".to_string(), |t| {
         format!("at tick {t}")
     });
-    let why = format!("{when}: {e}");
+    // The whole chain: "OBU … over CAN: CAN bus: Timeout".
+    let mut why = format!("{when}: {e}");
+    let mut source = std::error::Error::source(e);
+    while let Some(s) = source {
+        why += &format!(": {s}");
+        source = s.source();
+    }
     pool.with_stats(index, |s| {
         eprintln!(
             "civs hil: OBU {} lost {why}; its vehicle decides in-process from now on, the run goes on",
