@@ -244,3 +244,43 @@ fn first_frames_a_single_frame_could_carry_are_refused() {
         Err(IsoTpError::ShortConsecutive { len: 5, rx_dl: 8 })
     );
 }
+
+proptest::proptest! {
+    /// A sender and a receiver of either format, the receiver asking for any block size: the
+    /// payload arrives whole, and a flow control follows the first frame and each full block.
+    #[test]
+    fn sender_and_receiver_agree_for_any_payload_format_and_block_size(
+        payload in proptest::collection::vec(proptest::prelude::any::<u8>(), 1..=MAX_FRAME),
+        fd in proptest::prelude::any::<bool>(),
+        block_size in 0u8..=20,
+    ) {
+        let format = if fd { CanFormat::Fd } else { CanFormat::Classic };
+        let mut t = Transfer::new(format, &payload).unwrap();
+        let mut r = Reassembler::with_flow_control(block_size, 0);
+        let (mut got, mut fc, mut consecutive) = (None, None, 0usize);
+        let mut flow_controls = 0usize;
+        loop {
+            match t.next_step() {
+                SendStep::Frame { frame, .. } => {
+                    proptest::prop_assert!(got.is_none(), "a frame after completion");
+                    consecutive += usize::from(frame.bytes()[0] >> 4 == 2);
+                    got = r.push(frame.bytes()).unwrap().map(<[u8]>::to_vec);
+                    fc = r.flow_control_due();
+                }
+                SendStep::AwaitFlowControl => {
+                    let due = fc.take().expect("the receiver owes a flow control");
+                    flow_controls += 1;
+                    t.on_flow_control(due.to_frame().bytes()).unwrap();
+                }
+                SendStep::Done => break,
+            }
+        }
+        proptest::prop_assert_eq!(got, Some(payload));
+        let expected = match (consecutive, usize::from(block_size)) {
+            (0, _) => 0,
+            (_, 0) => 1,
+            (n, bs) => 1 + (n - 1) / bs,
+        };
+        proptest::prop_assert_eq!(flow_controls, expected);
+    }
+}

@@ -1,6 +1,7 @@
 //! `civs bench udp`: round trips between the host and one `civs-obu` over UDP — a ping, and a
 //! whole tick (inputs out, decision back) — with p50 / p99 / p99.9, the decisions per second one
-//! OBU sustains in lock-step, and the in-process decision time of the same tick beside them.
+//! OBU sustains in lock-step, and the in-process decision time of the same tick beside them,
+//! whole and stage by stage (projection, ψ, window, int8 forward, f32 forward, decide + CPM).
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -170,6 +171,8 @@ pub struct UdpBench {
     pub tick_round_trip: Percentiles,
     /// `Decision::tick` on the same inputs in this process.
     pub in_process_decision: Percentiles,
+    /// Its stages, one by one (the f32 forward pass when the blob has float weights).
+    pub in_process_stages: Vec<(String, Percentiles)>,
     /// Lock-step ticks per second through one OBU (1 / mean tick round trip).
     pub decisions_per_second: f64,
 }
@@ -183,7 +186,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
             None,
         ),
         None => {
-            let blob = civs_model::random_blob(1, 16, false)?;
+            let blob = civs_model::random_blob(1, 16, true)?;
             let p =
                 std::env::temp_dir().join(format!("civs-bench-udp-{}.blob", std::process::id()));
             std::fs::write(&p, &blob)?;
@@ -239,6 +242,11 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
     let mut decision = Decision::from_blob(ObuConfig::PAPER, &blob)
         .map_err(|e| anyhow::anyhow!("model blob {} refused: {e}", path.display()))?;
     let mut local = Vec::with_capacity(a.rounds);
+    // And stage by stage, as `Decision::tick` composes them, on a second decision maker.
+    let mut staged = Decision::from_blob(ObuConfig::PAPER, &blob)
+        .map_err(|e| anyhow::anyhow!("model blob {} refused: {e}", path.display()))?;
+    staged.set_float_check(true);
+    let mut stages: [Vec<Duration>; 6] = Default::default();
     for t in 0..a.rounds as u32 {
         let m = tick(1000 + t, a);
         let (mut bsms, mut cpms, mut sensor) = (Vec::new(), Vec::new(), None);
@@ -255,17 +263,57 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
         let Some((ego, detections)) = sensor else {
             continue;
         };
-        let started = Instant::now();
-        let outcome = decision.tick(&TickInputs {
+        let inputs = TickInputs {
             tick: 1000 + t,
             ego,
             detections: &detections,
             bsms: &bsms,
             cpms: &cpms,
-        });
+        };
+        let started = Instant::now();
+        let outcome = decision.tick(&inputs);
         local.push(started.elapsed());
         std::hint::black_box(outcome);
+        let mut clock = Instant::now();
+        let mut lap = |k: usize| {
+            let now = Instant::now();
+            if let Some(v) = stages.get_mut(k) {
+                v.push(now - clock);
+            }
+            clock = now;
+        };
+        let cells = staged.project(&inputs);
+        lap(0);
+        let psi = staged.estimate_load(&inputs);
+        lap(1);
+        staged.push_window(inputs.tick, cells, psi);
+        lap(2);
+        let q = staged.forward_i8();
+        lap(3);
+        let q_f32 = staged.forward_f32();
+        lap(4);
+        let action = civs_firmware::policy::decide(&q);
+        let cpm = (action == civs_firmware::messages::Action::Transmit)
+            .then(|| civs_firmware::policy::assemble_cpm(&inputs));
+        lap(5);
+        std::hint::black_box((q_f32, cpm));
     }
+    // The f32 stage only times something when the blob has float weights.
+    let has_f32 = staged.forward_f32().is_some();
+    let names = [
+        "projection",
+        "network load ψ",
+        "state window",
+        "int8 forward",
+        "f32 forward",
+        "decide + CPM",
+    ];
+    let stages: Vec<(String, Percentiles)> = names
+        .iter()
+        .zip(stages.iter_mut())
+        .filter(|(name, _)| has_f32 || **name != "f32 forward")
+        .map(|(name, v)| (name.to_string(), percentiles(v)))
+        .collect();
     let first = ticks.first().map_or(&[][..], Vec::as_slice);
     drop(process);
     Ok(UdpBench {
@@ -279,6 +327,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
         ping: percentiles(&mut ping),
         tick_round_trip: percentiles(&mut rtt),
         in_process_decision: percentiles(&mut local),
+        in_process_stages: stages,
         decisions_per_second: a.rounds as f64 / wall.as_secs_f64().max(1e-9),
     })
 }
@@ -324,6 +373,9 @@ pub fn main(a: &BenchUdpArgs) -> anyhow::Result<()> {
     out += &row("ping → pong", &b.ping);
     out += &row("tick → decision (over UDP)", &b.tick_round_trip);
     out += &row("tick → decision (in process)", &b.in_process_decision);
+    for (name, p) in &b.in_process_stages {
+        out += &row(&format!("  in process: {name}"), p);
+    }
     out += &format!(
         "\ndecisions per second through one civs-obu, lock-step: {:.0}\n",
         b.decisions_per_second
