@@ -136,6 +136,8 @@ impl fmt::Display for ParseError {
     }
 }
 
+impl core::error::Error for ParseError {}
+
 struct Words<'a>(core::str::SplitWhitespace<'a>);
 
 impl<'a> Words<'a> {

@@ -52,7 +52,7 @@ pub enum ReplayError {
 impl core::fmt::Display for ReplayError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            ReplayError::Frame { offset, error } => write!(f, "frame at byte {offset}: {error:?}"),
+            ReplayError::Frame { offset, error } => write!(f, "frame at byte {offset}: {error}"),
             ReplayError::Fault { offset, fault } => {
                 write!(f, "frame at byte {offset}: OBU fault {fault:?}")
             }
@@ -61,6 +61,9 @@ impl core::fmt::Display for ReplayError {
         }
     }
 }
+
+// The frame error is part of the message (the image prints only the top error).
+impl core::error::Error for ReplayError {}
 
 /// Totals of a replay.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
