@@ -45,6 +45,10 @@ pub struct BenchUdpArgs {
     pub obu_bin: Option<PathBuf>,
 }
 
+/// Ticks in flight in the pipelined throughput measurement (4 ticks of the benchmark are about
+/// 100 datagrams: well within a default UDP receive buffer).
+pub const PIPELINE: usize = 4;
+
 /// Percentiles of a sample of durations, microseconds.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct Percentiles {
@@ -175,6 +179,9 @@ pub struct UdpBench {
     pub in_process_stages: Vec<(String, Percentiles)>,
     /// Lock-step ticks per second through one OBU (1 / mean tick round trip).
     pub decisions_per_second: f64,
+    /// Ticks per second through one OBU with [`PIPELINE`] ticks in flight (what it sustains
+    /// when the round trip is hidden).
+    pub decisions_per_second_pipelined: f64,
 }
 
 /// Run the benchmark.
@@ -238,6 +245,24 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
         rtt.push(round_trip(&mut link, f)?);
     }
     let wall = all.elapsed();
+    // Pipelined: keep PIPELINE ticks in flight; replies come back in order.
+    link.reset()?;
+    let all = Instant::now();
+    let mut in_flight = 0usize;
+    for f in &ticks {
+        for d in f {
+            link.send_raw(d)?;
+        }
+        in_flight += 1;
+        if in_flight == PIPELINE {
+            await_decision(&mut link)?;
+            in_flight -= 1;
+        }
+    }
+    for _ in 0..in_flight {
+        await_decision(&mut link)?;
+    }
+    let pipelined = all.elapsed();
     // The same ticks decided in this process.
     let mut decision = Decision::from_blob(ObuConfig::PAPER, &blob)
         .map_err(|e| anyhow::anyhow!("model blob {} refused: {e}", path.display()))?;
@@ -329,6 +354,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
         in_process_decision: percentiles(&mut local),
         in_process_stages: stages,
         decisions_per_second: a.rounds as f64 / wall.as_secs_f64().max(1e-9),
+        decisions_per_second_pipelined: a.rounds as f64 / pipelined.as_secs_f64().max(1e-9),
     })
 }
 
@@ -338,16 +364,21 @@ fn round_trip(link: &mut ObuLink, frames: &[Vec<u8>]) -> anyhow::Result<Duration
     for f in frames {
         link.send_raw(f)?;
     }
-    let elapsed = loop {
+    Ok(await_decision(link)? - started)
+}
+
+/// Wait for the next `Decision` (then its `TransmitCpm` after a Transmit); returns when the
+/// decision arrived.
+fn await_decision(link: &mut ObuLink) -> anyhow::Result<Instant> {
+    loop {
         if let WireMessage::Decision(d) = link.recv()? {
-            let elapsed = started.elapsed();
+            let at = Instant::now();
             if d.action == civs_firmware::messages::Action::Transmit {
                 while !matches!(link.recv()?, WireMessage::TransmitCpm(_)) {}
             }
-            break elapsed;
+            return Ok(at);
         }
-    };
-    Ok(elapsed)
+    }
 }
 
 /// `civs bench udp`: run, print a table, write the JSON.
@@ -377,8 +408,9 @@ pub fn main(a: &BenchUdpArgs) -> anyhow::Result<()> {
         out += &row(&format!("  in process: {name}"), p);
     }
     out += &format!(
-        "\ndecisions per second through one civs-obu, lock-step: {:.0}\n",
-        b.decisions_per_second
+        "\ndecisions per second through one civs-obu: lock-step {:.0}, with {PIPELINE} ticks in \
+         flight {:.0}\n",
+        b.decisions_per_second, b.decisions_per_second_pipelined
     );
     print!("{out}");
     if let Some(path) = &a.json {

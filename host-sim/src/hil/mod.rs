@@ -527,8 +527,14 @@ pub fn main(args: &HilArgs) -> anyhow::Result<()> {
             ""
         }
     );
+    let started = std::time::Instant::now();
     let report = run_with_binary_check(&options)?;
     print!("{}", report.describe());
+    eprintln!(
+        "civs hil: {} ticks in {:.1} s wall",
+        report.ticks,
+        started.elapsed().as_secs_f64()
+    );
     let (mismatches, lost) = (report.mismatches(), report.lost());
     if mismatches > 0 {
         anyhow::bail!("{mismatches} remote replies differ from the in-process firmware");
