@@ -11,6 +11,7 @@ pub mod channel;
 pub mod cli;
 pub mod config;
 pub mod env;
+pub mod hil;
 pub mod map;
 pub mod metrics;
 pub mod plot;

@@ -17,7 +17,7 @@ pub mod reward;
 mod run;
 mod scenario;
 
-pub use factory::ProtocolFactory;
+pub use factory::{CustomFactory, ProtocolFactory};
 pub use output::{write_outputs, OutputError, RunReport};
 pub use reward::RewardConfig;
 pub use run::{run, run_in_world, RunResult};
