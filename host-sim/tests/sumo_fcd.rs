@@ -126,19 +126,38 @@ fn a_gap_between_timesteps_or_a_truncated_trace_is_an_error() {
 }
 
 #[test]
-fn a_gzipped_trace_is_refused_with_the_command_to_unpack_it() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("fcd.xml.gz");
-    // The gzip magic (1f 8b), then anything.
-    std::fs::write(&path, [0x1f, 0x8b, 0x08, 0x00]).unwrap();
-    let err = FcdTraffic::open(&path, &FcdOptions::default())
-        .err()
-        .expect("gzip must be refused")
-        .to_string();
-    let p = path.display();
-    assert_eq!(
-        err,
-        format!("{p} is gzip-compressed; decompress it first (`gunzip -k {p}`)")
+fn a_gzipped_trace_replays_like_the_plain_one_and_a_corrupt_one_names_the_file() {
+    use std::io::Write;
+    let text = r#"<fcd-export>
+    <timestep time="0.00">
+        <vehicle id="a" x="10" y="20" angle="90" type="DEFAULT_VEHTYPE" speed="3"/>
+    </timestep>
+    <timestep time="0.10">
+        <vehicle id="a" x="10.3" y="20" angle="90" type="DEFAULT_VEHTYPE" speed="3"/>
+    </timestep>
+</fcd-export>
+"#;
+    let (dir, plain) = trace(text);
+    // Named like SUMO names its compressed outputs; recognised by the gzip magic, not the name.
+    let gz = dir.path().join("fcd.xml.gz");
+    let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    enc.write_all(text.as_bytes()).unwrap();
+    std::fs::write(&gz, enc.finish().unwrap()).unwrap();
+    let mut a = FcdTraffic::open(&plain, &FcdOptions::default()).unwrap();
+    let mut b = FcdTraffic::open(&gz, &FcdOptions::default()).unwrap();
+    for _ in 0..2 {
+        assert_eq!(a.step(0.1).unwrap(), b.step(0.1).unwrap());
+    }
+    assert!(b.step(0.1).is_err(), "the trace has two timesteps");
+
+    // The gzip magic, then garbage.
+    let bad = dir.path().join("bad.xml.gz");
+    std::fs::write(&bad, [0x1f, 0x8b, 0x08, 0x00, 1, 2, 3, 4, 5, 6, 7, 8, 9]).unwrap();
+    let mut fcd = FcdTraffic::open(&bad, &FcdOptions::default()).unwrap();
+    let err = fcd.step(0.1).unwrap_err().to_string();
+    assert!(
+        err.starts_with(&format!("cannot read {}: ", bad.display())),
+        "{err}"
     );
 }
 

@@ -49,6 +49,19 @@ fn the_town02_sized_grid_has_16_signalised_junctions_and_48_lanes() {
 }
 
 #[test]
+fn a_gzipped_network_reads_like_the_plain_one() {
+    use std::io::Write;
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let gz = dir.path().join("grid.net.xml.gz");
+    let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    enc.write_all(&std::fs::read(&net).unwrap()).unwrap();
+    std::fs::write(&gz, enc.finish().unwrap()).unwrap();
+    assert_eq!(read_net(&gz, None).unwrap(), read_net(&net, None).unwrap());
+}
+
+#[test]
 fn polygons_and_pois_of_an_additional_file_become_occluders() {
     let install = sumo_common::require_sumo();
     let dir = tempfile::tempdir().unwrap();

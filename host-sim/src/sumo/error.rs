@@ -34,12 +34,6 @@ pub enum SumoError {
         /// The I/O error.
         source: std::io::Error,
     },
-    /// A file is gzip-compressed (SUMO writes `.gz` outputs); we read plain XML.
-    #[error("{path} is gzip-compressed; decompress it first (`gunzip -k {path}`)")]
-    Compressed {
-        /// The file.
-        path: PathBuf,
-    },
     /// A SUMO XML file is not well-formed, or an element in it is not what SUMO writes.
     #[error("{path}:{line} (byte {byte}): {detail}")]
     Xml {

@@ -1,10 +1,15 @@
 //! Streaming XML helpers shared by the network, polygon and FCD readers: a quick-xml reader that
 //! knows its line number, and attribute accessors whose errors name the file, line and attribute.
+//!
+//! Every file may be gzip-compressed (SUMO reads and writes `.net.xml.gz`, `.xml.gz` outputs):
+//! a file that starts with the gzip magic is decompressed while it is streamed (flate2), whatever
+//! its name. Lines and bytes in errors then count in the decompressed text.
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
+use flate2::bufread::MultiGzDecoder;
 use quick_xml::events::BytesStart;
 use quick_xml::Reader;
 
@@ -38,10 +43,13 @@ impl<R: BufRead> BufRead for LineCounting<R> {
     }
 }
 
+/// The bytes of a file, decompressed if it was gzip-compressed.
+type Source = Box<dyn BufRead + Send>;
+
 /// A streamed XML file with its path, for error messages.
 pub(crate) struct XmlFile {
     /// The quick-xml reader.
-    pub reader: Reader<LineCounting<BufReader<File>>>,
+    pub reader: Reader<LineCounting<Source>>,
     /// The file's path.
     pub path: PathBuf,
     /// Line of the last element handed out, 1-based.
@@ -49,22 +57,23 @@ pub(crate) struct XmlFile {
 }
 
 impl XmlFile {
-    /// Open `path` for streaming (64 KiB buffer; the file is never loaded whole).
+    /// Open `path` for streaming (64 KiB buffers; the file is never loaded whole), decompressing
+    /// it on the way when it starts with the gzip magic (`1f 8b`).
     pub fn open(path: &Path) -> Result<Self, SumoError> {
         let file = File::open(path).map_err(|source| SumoError::File {
             path: path.to_path_buf(),
             source,
         })?;
-        let mut inner = BufReader::with_capacity(1 << 16, file);
-        let head = inner.fill_buf().map_err(|source| SumoError::File {
+        let mut raw = BufReader::with_capacity(1 << 16, file);
+        let head = raw.fill_buf().map_err(|source| SumoError::File {
             path: path.to_path_buf(),
             source,
         })?;
-        if head.starts_with(&[0x1f, 0x8b]) {
-            return Err(SumoError::Compressed {
-                path: path.to_path_buf(),
-            });
-        }
+        let inner: Source = if head.starts_with(&[0x1f, 0x8b]) {
+            Box::new(BufReader::with_capacity(1 << 16, MultiGzDecoder::new(raw)))
+        } else {
+            Box::new(raw)
+        };
         let counting = LineCounting { inner, newlines: 0 };
         let mut reader = Reader::from_reader(counting);
         reader.config_mut().trim_text(true);
@@ -109,8 +118,15 @@ impl XmlFile {
         }
     }
 
-    /// The error for a quick-xml parse failure, at the position quick-xml reports.
+    /// The error for a quick-xml parse failure, at the position quick-xml reports; a failed read
+    /// (a corrupt or truncated gzip stream among them) is an error reading the file.
     pub fn parse_error(&self, e: quick_xml::Error) -> SumoError {
+        if let quick_xml::Error::Io(io) = &e {
+            return SumoError::File {
+                path: self.path.clone(),
+                source: std::io::Error::new(io.kind(), io.to_string()),
+            };
+        }
         SumoError::Xml {
             path: self.path.clone(),
             line: self.line(),
