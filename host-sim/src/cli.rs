@@ -149,7 +149,9 @@ pub struct SimulateArgs {
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     /// Simulated seconds per wall second of one run (release build recommended), with the
-    /// machine it ran on. Defaults: town02, 200 vehicles, periodic, 160 s.
+    /// machine it ran on. Defaults: town02, 200 vehicles, periodic, 160 s. With `--traffic sumo
+    /// --net NET [--routes R]`: SUMO alone on the same routes (generated ones without --routes),
+    /// then the co-simulation, back to back, and the ratio of their wall times.
     Sim {
         /// The run's keys.
         #[command(flatten)]
@@ -170,6 +172,12 @@ pub struct PlotArgs {
 
 /// Run the command line.
 pub fn main(cli: Cli) -> anyhow::Result<()> {
+    if matches!(cli.command, Command::Simulate(_) | Command::Bench { .. }) {
+        // SIGINT / SIGTERM / SIGHUP kill and reap a SUMO child and remove its files first.
+        if let Err(e) = crate::sumo::clean_up_on_signals() {
+            eprintln!("warning: cannot handle signals ({e}): an interrupted SUMO run may leave its child and temporary files behind");
+        }
+    }
     match cli.command {
         Command::Simulate(args) => simulate(&args),
         Command::Bench {
@@ -215,15 +223,26 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     let config = args.run.resolve()?;
     let metrics_path = args.out.join("metrics.json");
     // Stale outputs of an earlier run must not pass for this run's if this one fails.
-    for name in ["metrics.json", "ticks.csv", "config.toml"] {
+    for name in ["metrics.json", "ticks.csv", "config.toml", sim::SUMO_LOG] {
         let path = args.out.join(name);
         if path.exists() {
             std::fs::remove_file(&path)
                 .with_context(|| format!("cannot remove the old {}", path.display()))?;
         }
     }
+    if config.traffic == TrafficKind::Sumo {
+        // For sumo.log, written while SUMO runs.
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("cannot create {}", args.out.display()))?;
+    }
+    let world = sim::build_world_at(&config, Some(&args.out))?;
+    for w in &world.warnings {
+        eprintln!("warning: {w}");
+    }
     let bar = progress_bar(config.ticks(), args.quiet);
-    let result = sim::run(&config, &mut |done, _| bar.set_position(u64::from(done)))?;
+    let result = sim::run_in_world(&config, &world.map, world.traffic, &mut |done, _| {
+        bar.set_position(u64::from(done))
+    })?;
     bar.finish_and_clear();
     sim::write_outputs(&args.out, &config, &result.rows, &result.report)?;
     if result.report.ended_early {
@@ -236,6 +255,9 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         );
     }
     if !args.quiet {
+        for note in &result.notes {
+            eprintln!("{note}");
+        }
         eprintln!(
             "{} s simulated in {:.1} s; metrics in {}",
             result.report.sim_seconds,
@@ -263,6 +285,9 @@ pub fn machine_description() -> String {
 
 fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
     let config = run.resolve()?;
+    if config.traffic == TrafficKind::Sumo {
+        return bench_sumo(&config);
+    }
     let result = sim::run(&config, &mut |_, _| {})?;
     let r = &result.report;
     let speed = r.sim_seconds / r.wall_seconds.max(1e-9);
@@ -290,6 +315,129 @@ fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
         st.protocols.as_secs_f64(),
         st.channel.as_secs_f64(),
         st.metrics.as_secs_f64()
+    ))
+}
+
+/// `civs bench sim --traffic sumo`: SUMO alone on the run's routes (the trips the run would
+/// generate, written to a temporary file, without `--routes`), then the co-simulation on the same
+/// routes, and the ratio of their wall times. Each is timed whole: SUMO's start, loading the
+/// network and routes, every step; for the co-simulation also reading the network and the
+/// occluders, and SUMO's close.
+fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
+    use crate::sumo::{find_sumo, net::read_roads, trips::write_random_trips};
+    let net = config
+        .net
+        .as_deref()
+        .context("--traffic sumo needs --net")?;
+    let install = find_sumo()?;
+    let leftovers = crate::sumo::cleanup::Leftovers::new();
+    let mut cosim = config.clone();
+    let (routes, generated) = match &config.routes {
+        Some(r) => (r.clone(), false),
+        None => {
+            let dir = std::env::temp_dir().join(format!("civs-bench-{}", std::process::id()));
+            leftovers
+                .create_temp_dir(&dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            let info = read_roads(net)?;
+            let mut warnings = Vec::new();
+            let spec = sim::trip_spec(config, &info, &mut warnings)?;
+            for w in &warnings {
+                eprintln!("warning: {w}");
+            }
+            let file = dir.join("civs-trips.rou.xml");
+            write_random_trips(&info, &spec, config.seed, &file)?;
+            // As the run would pass it for its own generated trips.
+            cosim
+                .sumo_args
+                .splice(0..0, ["--ignore-route-errors".to_string(), "true".into()]);
+            (file, true)
+        }
+    };
+    cosim.routes = Some(routes.clone());
+    let mut args: Vec<String> = vec![
+        "-n".into(),
+        net.display().to_string(),
+        "-r".into(),
+        routes.display().to_string(),
+        "--step-length".into(),
+        "0.1".into(),
+        "--seed".into(),
+        config.seed.to_string(),
+        "--no-step-log".into(),
+        "true".into(),
+        "--end".into(),
+        format!("{}", f64::from(config.ticks()) / 10.0),
+    ];
+    if generated {
+        args.extend(["--ignore-route-errors".into(), "true".into()]);
+    }
+    args.extend(config.sumo_args.iter().cloned());
+    let started = std::time::Instant::now();
+    let mut command = std::process::Command::new(&install.sumo);
+    command
+        .args(&args)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    let mut pipe = None;
+    // Registered, so that a signal meanwhile kills and reaps it.
+    let child = leftovers
+        .spawn(|| {
+            let mut child = command.spawn()?;
+            pipe = child.stderr.take();
+            Ok::<_, std::io::Error>(child)
+        })
+        .with_context(|| format!("cannot start {}", install.sumo.display()))?;
+    let mut stderr = String::new();
+    if let Some(mut p) = pipe {
+        use std::io::Read;
+        let _ = p.read_to_string(&mut stderr);
+    }
+    let status = child.wait_polling();
+    let alone = started.elapsed().as_secs_f64();
+    if !status.is_some_and(|s| s.success()) {
+        let tail: Vec<&str> = stderr.lines().rev().take(20).collect();
+        anyhow::bail!(
+            "SUMO alone failed ({}): {}",
+            status.map_or("no exit status".into(), |s| s.to_string()),
+            tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+        );
+    }
+    let started = std::time::Instant::now();
+    let world = sim::build_world(&cosim)?;
+    let result = sim::run_in_world(&cosim, &world.map, world.traffic, &mut |_, _| {})?;
+    let together = started.elapsed().as_secs_f64();
+    let r = &result.report;
+    let build = if cfg!(debug_assertions) {
+        "debug build (use --release)"
+    } else {
+        "release build"
+    };
+    let users = r.road_users;
+    print_out(&format!(
+        "civs bench sim --traffic sumo: {} ({} connected cars, {} others), {}, {} s at 0.1 s steps\n\
+         SUMO alone:    {alone:.3} s wall  ({} {})\n\
+         co-simulation: {together:.3} s wall  ({:.1}× real time; civs simulate --traffic sumo on the same routes)\n\
+         ratio: {:.2}× SUMO alone\n\
+         machine: {}; {build}; rayon threads: {}\n\
+         co-simulation stages (wall s, overlapping): waiting for SUMO {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}\n",
+        net.display(),
+        users.connected_cars,
+        users.cars + users.buses + users.trucks + users.bicycles + users.pedestrians,
+        r.protocol,
+        r.sim_seconds,
+        install.sumo.display(),
+        args.join(" "),
+        r.sim_seconds / together.max(1e-9),
+        together / alone.max(1e-9),
+        machine_description(),
+        rayon::current_num_threads(),
+        result.stages.traffic.as_secs_f64(),
+        result.stages.sensing.as_secs_f64(),
+        result.stages.protocols.as_secs_f64(),
+        result.stages.channel.as_secs_f64(),
+        result.stages.metrics.as_secs_f64(),
     ))
 }
 

@@ -145,4 +145,11 @@ pub trait TrafficSource {
 
     /// A short description for logs and `metrics.json` (e.g. `builtin-idm`, `sumo-traci 1.28.0`).
     fn describe(&self) -> String;
+
+    /// End the source after the run's last tick (SUMO closes, flushing its own outputs) and
+    /// return what is worth telling the user (SUMO: how many warnings it wrote, and where).
+    /// Dropping a source without calling this must clean up as well.
+    fn finish(&mut self) -> Vec<String> {
+        Vec::new()
+    }
 }

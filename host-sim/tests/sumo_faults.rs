@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use civs_sim::sumo::install::{find_sumo_in, SumoSearch};
 use civs_sim::sumo::{SumoInstall, SumoOptions, TraciTraffic};
+use civs_sim::world::TrafficSource;
 
 #[test]
 fn without_sumo_the_error_says_how_to_install_it() {
@@ -115,5 +116,102 @@ time.sleep(30)"#;
     assert!(
         err.contains("reply length 4294967280 > 67108864 bytes"),
         "{err}"
+    );
+}
+
+/// A stand-in that speaks TraCI well (no single quotes in it: the script quotes it with them) for the handshake and `good` steps (no road users), then
+/// does `then` (Python, with `c` the socket and `recv()` reading one message).
+fn fake_sumo_mid_run(dir: &Path, good: usize, then: &str) -> SumoInstall {
+    let server = format!(
+        r#"import struct
+def recv():
+    n = struct.unpack(">i", c.recv(4, socket.MSG_WAITALL))[0]
+    return c.recv(n - 4, socket.MSG_WAITALL)
+def status(cmd):
+    return bytes([7, cmd, 0, 0, 0, 0, 0])
+def send(body):
+    c.sendall(struct.pack(">i", len(body) + 4) + body)
+recv()
+version = b"SUMO fake"
+send(status(0) + bytes([19, 0]) + struct.pack(">i", 21) + struct.pack(">i", len(version)) + version)
+recv()
+send(status(0xdb) + bytes([20, 0xeb, 0, 0, 0, 0, 2, 0x74, 0, 0x0E, 0, 0, 0, 0, 0x25, 0, 0x0E, 0, 0, 0, 0]))
+for k in range({good}):
+    recv()
+    send(status(2) + struct.pack(">i", 0))
+recv()
+{then}"#
+    );
+    fake_sumo(dir, &server)
+}
+
+/// Launch `install` with SUMO `ahead` ticks ahead, take the good ticks, and return the error of
+/// the first bad one and the tick it came at.
+fn first_error(dir: &Path, install: SumoInstall, ahead: usize) -> (usize, String) {
+    let mut opts = options(dir, install);
+    opts.ahead = ahead;
+    let mut traci = TraciTraffic::launch(&opts).expect("the handshake is good");
+    for tick in 0..100 {
+        if let Err(e) = traci.step(0.1) {
+            return (tick, e.to_string());
+        }
+    }
+    panic!("no error in 100 ticks");
+}
+
+#[test]
+fn mid_run_failures_read_the_same_running_ahead_and_in_lock_step() {
+    let cases = [
+        // Exits, saying why on stderr.
+        (
+            "sys.stderr.write(\"Error: fake failure\\n\")\nsys.stderr.flush()\nsys.exit(3)",
+            "SUMO exited (exit status: 3) during simulationStep (0x02); last lines of its stderr:\nError: fake failure",
+        ),
+        // Hangs.
+        ("time.sleep(30)", "SUMO sent no reply to simulationStep (0x02) within 1.0 s (hung?)"),
+        // Garbage: a status for command 0x05.
+        (
+            "send(status(5) + struct.pack(\">i\", 0))\ntime.sleep(30)",
+            "malformed TraCI reply to simulationStep (0x02) at byte 1: status is for command 0x05, expected 0x02",
+        ),
+    ];
+    for (then, want) in cases {
+        for ahead in [0, 1, civs_sim::sumo::DEFAULT_AHEAD] {
+            let dir = tempfile::tempdir().unwrap();
+            let install = fake_sumo_mid_run(dir.path(), 5, then);
+            let started = std::time::Instant::now();
+            let (tick, err) = first_error(dir.path(), install, ahead);
+            assert_eq!((tick, err.as_str()), (5, want), "ahead = {ahead}");
+            // Dropped, a hung stand-in is killed: waiting for it is bounded by the reply
+            // timeout (1 s) and the close grace (1 s), not its 30 s sleep.
+            assert!(
+                started.elapsed() < Duration::from_secs(8),
+                "ahead = {ahead}: {:?}",
+                started.elapsed()
+            );
+        }
+    }
+}
+
+#[test]
+fn dropping_a_run_ahead_on_a_hung_sumo_does_not_wait_for_it() {
+    let dir = tempfile::tempdir().unwrap();
+    // Answers two steps, then hangs without reading: the reader thread waits for a reply.
+    let install = fake_sumo_mid_run(dir.path(), 2, "time.sleep(30)");
+    let mut opts = options(dir.path(), install);
+    opts.reply_timeout = Duration::from_secs(20);
+    let mut traci = TraciTraffic::launch(&opts).unwrap();
+    traci.step(0.1).unwrap();
+    let pid = traci.sumo_pid();
+    let started = std::time::Instant::now();
+    drop(traci);
+    assert!(
+        started.elapsed() < Duration::from_secs(4),
+        "drop took {:?}",
+        started.elapsed()
+    );
+    assert!(
+        !Path::new(&format!("/proc/{pid}")).exists(),
+        "the stand-in (pid {pid}) was not reaped"
     );
 }

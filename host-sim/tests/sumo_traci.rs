@@ -5,10 +5,11 @@ mod sumo_common;
 use std::path::Path;
 use std::process::Command;
 
+use civs_sim::config::{RunConfig, TrafficKind};
 use civs_sim::sumo::net::read_net_info;
 use civs_sim::sumo::trips::write_random_trips;
-use civs_sim::sumo::{FcdOptions, FcdTraffic, SumoOptions, TraciTraffic, TripSpec};
-use civs_sim::world::{Agent, AgentKind, TrafficSource};
+use civs_sim::sumo::{FcdOptions, FcdTraffic, SumoOptions, TraciTraffic, TripSpec, DEFAULT_AHEAD};
+use civs_sim::world::{Agent, AgentKind, Map, TrafficSource};
 
 const DT: f32 = 0.1;
 const STEPS: usize = 200;
@@ -82,7 +83,8 @@ fn traci_and_fcd_give_the_same_road_users_tick_by_tick() {
         ])
         .arg("--fcd-output")
         .arg(&fcd)
-        .args(["--fcd-output.acceleration", "true"])
+        // SUMO's default of 2 decimals puts positions up to 5 mm off; 6 makes them agree.
+        .args(["--fcd-output.acceleration", "true", "--precision", "6"])
         .output()
         .unwrap();
     assert!(
@@ -106,25 +108,20 @@ fn traci_and_fcd_give_the_same_road_users_tick_by_tick() {
         for (x, y) in a.iter().zip(b) {
             let ctx = format!("tick {k}, agent {}", x.id);
             assert_eq!((x.id, x.kind), (y.id, y.kind), "{ctx}");
-            // FCD writes 2 decimals.
+            // FCD writes 6 decimals (`--precision 6`); we keep f32 (about 1e-5 m at 200 m).
             assert!(
-                (x.pose.x - y.pose.x).abs() <= 1e-2 && (x.pose.y - y.pose.y).abs() <= 1e-2,
+                (x.pose.x - y.pose.x).abs() <= 1e-4 && (x.pose.y - y.pose.y).abs() <= 1e-4,
                 "{ctx}: {x:?} vs {y:?}"
             );
             assert!(
-                angle_diff(x.pose.heading, y.pose.heading) <= 1e-3,
+                angle_diff(x.pose.heading, y.pose.heading) <= 1e-5,
                 "{ctx}: {x:?} vs {y:?}"
             );
-            // Vehicles' accelerations are SUMO's (2 decimals in FCD); persons' come from the speed
-            // difference, where the speeds' rounding of 0.005 m/s becomes up to 0.1 m/s².
-            let accel_tol = if x.kind == AgentKind::Pedestrian {
-                0.101
-            } else {
-                5.1e-3
-            };
+            // Vehicles' accelerations are SUMO's; persons' come from the speed difference, where
+            // the speeds' rounding of 5e-7 m/s becomes up to 1e-5 m/s².
             assert!(
-                (x.speed - y.speed).abs() <= 5.1e-3
-                    && (x.acceleration - y.acceleration).abs() <= accel_tol,
+                (x.speed - y.speed).abs() <= 1e-5
+                    && (x.acceleration - y.acceleration).abs() <= 1e-4,
                 "{ctx}: {x:?} vs {y:?}"
             );
             assert!(
@@ -192,6 +189,107 @@ fn traci_and_fcd_give_the_same_road_users_tick_by_tick() {
     assert!(straight > 1000, "only {straight} straight moves checked");
 }
 
+/// `metrics.json` without `wall_seconds`, and `ticks.csv`, of a 20 s run on `traffic`.
+fn run_outputs(
+    config: &RunConfig,
+    map: &Map,
+    traffic: TraciTraffic,
+    dir: &Path,
+) -> (String, Vec<u8>) {
+    let r = civs_sim::sim::run_in_world(config, map, Box::new(traffic), &mut |_, _| {}).unwrap();
+    assert!(!r.report.ended_early);
+    civs_sim::sim::write_outputs(dir, config, &r.rows, &r.report).unwrap();
+    let metrics = std::fs::read_to_string(dir.join("metrics.json")).unwrap();
+    let kept: Vec<&str> = metrics
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("\"wall_seconds\""))
+        .collect();
+    (
+        kept.join("\n"),
+        std::fs::read(dir.join("ticks.csv")).unwrap(),
+    )
+}
+
+#[test]
+fn running_ahead_gives_the_lock_step_results_bit_for_bit() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let routes = dir.path().join("trips.rou.xml");
+    let info = read_net_info(&net, None).unwrap();
+    write_random_trips(&info, &spec(), 11, &routes).unwrap();
+    let mut config = RunConfig {
+        traffic: TrafficKind::Sumo,
+        vehicles: 30,
+        duration: 20.0,
+        seed: 11,
+        ..RunConfig::default()
+    };
+    config.net = Some(net.clone());
+    config.routes = Some(routes.clone());
+    let launch = |ahead: usize| {
+        let mut opts = SumoOptions::new(&net);
+        opts.routes = vec![routes.clone()];
+        opts.seed = 11;
+        opts.install = Some(install.clone());
+        opts.ahead = ahead;
+        opts.max_steps = Some(u64::from(config.ticks()));
+        TraciTraffic::launch(&opts).unwrap()
+    };
+    // The agents themselves, tick by tick: newcomers' first values come with the next step's
+    // request when running ahead, from an exchange of their own in lock-step.
+    let lock_step = record(&mut launch(0), STEPS);
+    let ahead = record(&mut launch(DEFAULT_AHEAD), STEPS);
+    assert_eq!(lock_step, ahead);
+    assert!(
+        lock_step[STEPS - 1].len() >= 35,
+        "{}",
+        lock_step[STEPS - 1].len()
+    );
+    // And the run's files, byte for byte but for the wall time.
+    let (a, b) = (dir.path().join("lock-step"), dir.path().join("ahead"));
+    let lock_step = run_outputs(&config, &info.map, launch(0), &a);
+    let ahead = run_outputs(&config, &info.map, launch(DEFAULT_AHEAD), &b);
+    assert!(
+        lock_step.0 == ahead.0,
+        "metrics.json differs:\n{}\n{}",
+        lock_step.0,
+        ahead.0
+    );
+    assert!(lock_step.1 == ahead.1, "ticks.csv differs");
+    // A deeper queue, or one tick, changes nothing either.
+    let c = dir.path().join("one");
+    assert!(run_outputs(&config, &info.map, launch(1), &c) == lock_step);
+}
+
+#[test]
+fn sumo_running_ahead_stops_at_the_step_limit() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let fcd = dir.path().join("fcd.xml");
+    let mut opts = SumoOptions::new(&net);
+    opts.install = Some(install);
+    opts.trips = TripSpec {
+        connected: 5,
+        duration_s: 30.0,
+        ..TripSpec::default()
+    };
+    opts.max_steps = Some(25);
+    opts.extra_args = vec!["--fcd-output".into(), fcd.display().to_string()];
+    let mut traci = TraciTraffic::launch(&opts).unwrap();
+    for _ in 0..25 {
+        traci.step(DT).unwrap();
+    }
+    let err = traci.step(DT).unwrap_err().to_string();
+    assert!(err.contains("the 25 steps asked for are done"), "{err}");
+    drop(traci);
+    // SUMO's own output covers exactly the 25 steps (times 0.00 … 2.40), not what a queue could
+    // have run ahead.
+    let text = std::fs::read_to_string(&fcd).unwrap();
+    assert_eq!(text.matches("<timestep ").count(), 25, "{text}");
+}
+
 fn kill_9(pid: u32) {
     let status = Command::new("kill")
         .args(["-9", &pid.to_string()])
@@ -220,7 +318,11 @@ fn a_killed_sumo_stops_the_run_with_sumo_exited() {
     // Generated trips: 10 connected cars departing every 0.1 s, all in by tick 10.
     assert_eq!(traci.step(DT).unwrap().len(), 10);
     kill_9(traci.sumo_pid());
-    let err = traci.step(DT).unwrap_err().to_string();
+    // SUMO ran up to DEFAULT_AHEAD ticks ahead: those come first, then the error.
+    let err = (0..=DEFAULT_AHEAD + 1)
+        .find_map(|_| traci.step(DT).err())
+        .expect("the run stops")
+        .to_string();
     assert!(
         err.contains("SUMO exited (killed by signal 9 (SIGKILL)) during simulationStep (0x02)"),
         "{err}"

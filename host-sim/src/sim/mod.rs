@@ -17,9 +17,9 @@ mod run;
 mod scenario;
 
 pub use factory::ProtocolFactory;
-pub use output::{write_outputs, OutputError, RunReport};
+pub use output::{write_outputs, OutputError, RoadUsers, RunReport};
 pub use run::{run, run_in_world, RunResult};
-pub use scenario::{build_world, World};
+pub use scenario::{build_world, build_world_at, trip_spec, World, SUMO_LOG};
 
 use std::time::{Duration, Instant};
 
@@ -30,7 +30,7 @@ use rayon::prelude::*;
 
 use crate::channel::{Channel, MessageKind, Station, TickOutcome, Transmission};
 use crate::config::RunConfig;
-use crate::metrics::ids::IdMap;
+use crate::metrics::ids::{IdMap, IdSet};
 use crate::metrics::{MessageReceptions, Metrics, SentCpm, TickInput, TickRow, VehicleTick};
 use crate::protocols::{ObuView, Protocol, ProtocolError};
 use crate::sensors::{sensing_rng, CameraConfig, Detection, SensingWorld, Truth};
@@ -94,6 +94,9 @@ pub struct Simulation<'a> {
     stages: StageTimes,
     /// The next tick's traffic and cameras, when already computed.
     ahead: Option<Result<Option<Sensed>, SimError>>,
+    /// Every road user seen so far, and their count by kind.
+    seen: IdSet<u32>,
+    road_users: RoadUsers,
 }
 
 /// The OBUs, the channel and the metrics: everything a tick does once its cameras have sensed.
@@ -236,7 +239,20 @@ impl<'a> Simulation<'a> {
             ticks: config.ticks(),
             stages: StageTimes::default(),
             ahead: None,
+            seen: IdSet::default(),
+            road_users: RoadUsers::default(),
         })
+    }
+
+    /// The road users seen so far (in at least one tick), by kind.
+    pub fn road_users(&self) -> RoadUsers {
+        self.road_users
+    }
+
+    /// End the traffic source after the last tick; what it has to say (see
+    /// [`TrafficSource::finish`]).
+    pub fn finish(&mut self) -> Vec<String> {
+        self.front.traffic.finish()
     }
 
     /// The traffic source's description.
@@ -269,6 +285,11 @@ impl<'a> Simulation<'a> {
         let Some(Sensed { agents, detections }) = sensed else {
             return Ok(None);
         };
+        for a in &agents {
+            if self.seen.insert(a.id) {
+                self.road_users.count(a.kind);
+            }
+        }
         // This tick's protocols, channel and metrics, and meanwhile the next tick's traffic and
         // cameras (which need none of them).
         let (front, back, more) = (&mut self.front, &mut self.back, t + 1 < self.ticks);

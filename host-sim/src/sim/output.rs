@@ -12,6 +12,7 @@ use serde::Serialize;
 
 use crate::config::RunConfig;
 use crate::metrics::{MetricsSummary, TickRow};
+use crate::world::AgentKind;
 
 /// Round to six decimals, the precision of `metrics.json`.
 pub(crate) fn round6(x: f64) -> f64 {
@@ -35,11 +36,46 @@ pub struct RunReport {
     pub sim_seconds: f64,
     /// Whether the traffic source ended before the configured duration.
     pub ended_early: bool,
+    /// The road users that took part (in at least one tick), by kind: the mix simulated.
+    pub road_users: RoadUsers,
     /// The metrics (flattened into this object).
     #[serde(flatten)]
     pub metrics: MetricsSummary,
     /// Wall-clock seconds the run took (the only key that varies between identical runs).
     pub wall_seconds: f64,
+}
+
+/// Road users by kind, each counted once however many ticks it took part in (`road_users` in
+/// `metrics.json`). A class the traffic source left out (a SUMO network without room for it)
+/// shows as 0.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct RoadUsers {
+    /// Connected cars.
+    pub connected_cars: u64,
+    /// Cars without V2X.
+    pub cars: u64,
+    /// Buses.
+    pub buses: u64,
+    /// Trucks.
+    pub trucks: u64,
+    /// Bicycles.
+    pub bicycles: u64,
+    /// Pedestrians.
+    pub pedestrians: u64,
+}
+
+impl RoadUsers {
+    /// Count one more road user of `kind`.
+    pub fn count(&mut self, kind: AgentKind) {
+        *match kind {
+            AgentKind::ConnectedCar => &mut self.connected_cars,
+            AgentKind::Car => &mut self.cars,
+            AgentKind::Bus => &mut self.buses,
+            AgentKind::Truck => &mut self.trucks,
+            AgentKind::Bicycle => &mut self.bicycles,
+            AgentKind::Pedestrian => &mut self.pedestrians,
+        } += 1;
+    }
 }
 
 /// Why the outputs could not be written.

@@ -18,6 +18,9 @@ pub struct RunResult {
     pub rows: Vec<TickRow>,
     /// Wall time per stage.
     pub stages: StageTimes,
+    /// What the traffic source said at its end (SUMO: how many warnings it wrote, and where),
+    /// after the world's warnings from before the run.
+    pub notes: Vec<String>,
 }
 
 /// Run `config` (validated here) on the world it names; `progress(done, total)` is called after
@@ -25,7 +28,9 @@ pub struct RunResult {
 pub fn run(config: &RunConfig, progress: &mut dyn FnMut(u32, u32)) -> Result<RunResult, SimError> {
     config.validate()?;
     let world = build_world(config)?;
-    run_in_world(config, &world.map, world.traffic, progress)
+    let mut result = run_in_world(config, &world.map, world.traffic, progress)?;
+    result.notes.splice(0..0, world.warnings);
+    Ok(result)
 }
 
 /// Run `config` on a given map and traffic source (the CLI's worlds, or a test's stand-ins).
@@ -61,6 +66,8 @@ pub fn run_in_world(
         }
         progress(done + 1, total);
     }
+    let wall_seconds = output::round6(started.elapsed().as_secs_f64());
+    let notes = sim.finish();
     let report = RunReport {
         map: map.name.clone(),
         protocol: config.protocol.name().into(),
@@ -69,12 +76,14 @@ pub fn run_in_world(
         vehicles: config.vehicles,
         sim_seconds: output::round6(f64::from(sim.ticks_done()) * 0.1),
         ended_early,
+        road_users: sim.road_users(),
         metrics: sim.metrics().summary(),
-        wall_seconds: output::round6(started.elapsed().as_secs_f64()),
+        wall_seconds,
     };
     Ok(RunResult {
         report,
         rows,
         stages: sim.stage_times(),
+        notes,
     })
 }

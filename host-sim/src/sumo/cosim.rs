@@ -1,57 +1,75 @@
-//! TraCI co-simulation: SUMO as a child process, stepped in lock-step with the simulation.
+//! TraCI co-simulation: SUMO as a child process, running ahead of the simulation.
 //!
 //! [`TraciTraffic::launch`] starts
 //! `sumo -n NET -r ROUTES --remote-port P --step-length 0.1 --seed S --no-step-log true
 //! --quit-on-end true` on a free loopback port (found by binding port 0), connects with retries,
-//! checks the API version, and subscribes to the departed vehicle and person ids. Each
-//! [`TrafficSource::step`] runs one SUMO step and subscribes whoever departed in it (a
-//! subscription answers with the current values at once), so the agents of step *k* are exactly
-//! the road users SUMO has in its *k*-th step — the same set its FCD output writes for time
-//! `(k − 1) · step`. Vehicles report position, angle, speed, acceleration, type, length, width and
-//! vClass; persons the same without acceleration and vClass.
+//! checks the API version, and subscribes to the departed vehicle and person ids. Each SUMO step
+//! subscribes whoever departed in it (a subscription answers with the current values at once), so
+//! the agents of step *k* are exactly the road users SUMO has in its *k*-th step — the same set
+//! its FCD output writes for time `(k − 1) · step`. Vehicles report position, angle, speed,
+//! acceleration, type, length, width and vClass; persons the same without acceleration and vClass.
+//!
+//! **Running ahead.** The simulation never changes SUMO's traffic, so SUMO need not wait for it:
+//! a reader thread steps SUMO, parses its replies and queues the ticks' agents, at most
+//! [`SumoOptions::ahead`] ticks ahead of [`TrafficSource::step`], which takes them from the queue.
+//! The thread sends the subscriptions of a step's newcomers in one message with the next
+//! `simulationStep`, before it (SUMO answers a message's commands in order): one exchange per
+//! step, and the same values as subscribing them in an exchange of their own. With `ahead = 0`
+//! each [`TrafficSource::step`] exchanges with SUMO itself, in lock-step (two exchanges on a step
+//! with newcomers); the agents are the same bit for bit (tested). [`SumoOptions::max_steps`] (a
+//! run sets it to its ticks) keeps SUMO from stepping past the end of the run, so outputs SUMO
+//! writes itself (`--fcd-output`) cover the same steps either way.
 //!
 //! Failures: SUMO exiting (status and the tail of its stderr), a reply not arriving within
-//! [`SumoOptions::reply_timeout`], or a malformed reply each end the run with a [`SumoError`].
-//! The child is killed when the [`TraciTraffic`] is dropped.
+//! [`SumoOptions::reply_timeout`], or a malformed reply each end the run with a [`SumoError`], at
+//! the tick they happen in whichever mode. SUMO's stderr goes to [`SumoOptions::log`] when given
+//! (`civs simulate` keeps it as `sumo.log` in the run's folder) and its warnings are counted
+//! ([`TrafficSource::finish`] says how many). The child is killed and reaped, and the generated
+//! trips removed, when the [`TraciTraffic`] is dropped, when its start fails, and on SIGINT,
+//! SIGTERM and SIGHUP once [`clean_up_on_signals`](super::clean_up_on_signals) is installed.
 
+use std::collections::{HashMap, VecDeque};
+use std::net::{Shutdown, TcpStream};
 use std::path::PathBuf;
-use std::process::Child;
-use std::time::Duration;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 use super::agents::{kind_of_vclass, AgentTracker, RawState};
+use super::cleanup::{Leftovers, SumoChild};
 use super::install::{find_sumo, SumoInstall};
-use super::net::read_roads;
+use super::net::{read_roads, NetInfo};
 use super::process::{self, StderrTail};
 use super::traci::{self, Command, Connection, Reply, SubscriptionResult, Value};
 use super::trips::{write_random_trips, TripSpec};
 use super::SumoError;
 use crate::world::{Agent, AgentKind, TrafficError, TrafficSource};
 
-/// Vehicle variables we subscribe to, in this order.
-const VEHICLE_VARS: [u8; 8] = [
+/// Vehicle variables subscribed to: read every step.
+const VEHICLE_VARS: [u8; 4] = [
     traci::VAR_POSITION,
     traci::VAR_ANGLE,
     traci::VAR_SPEED,
     traci::VAR_ACCELERATION,
-    traci::VAR_TYPE,
-    traci::VAR_LENGTH,
-    traci::VAR_WIDTH,
-    traci::VAR_VEHICLECLASS,
 ];
-/// Person variables we subscribe to.
-const PERSON_VARS: [u8; 6] = [
-    traci::VAR_POSITION,
-    traci::VAR_ANGLE,
-    traci::VAR_SPEED,
-    traci::VAR_TYPE,
-    traci::VAR_LENGTH,
-    traci::VAR_WIDTH,
-];
+/// Person variables subscribed to.
+const PERSON_VARS: [u8; 3] = [traci::VAR_POSITION, traci::VAR_ANGLE, traci::VAR_SPEED];
+/// Vehicle variables read once, in the step a vehicle departs: its size and class do not change
+/// (only a TraCI client changing its type could change them, and civs changes nothing). Half the
+/// variables per step, and no strings: SUMO's cost of a subscription is per variable.
+const VEHICLE_FIXED: [u8; 3] = [traci::VAR_LENGTH, traci::VAR_WIDTH, traci::VAR_VEHICLECLASS];
+/// Person variables read once, in the step a person departs.
+const PERSON_FIXED: [u8; 2] = [traci::VAR_LENGTH, traci::VAR_WIDTH];
+
+/// Ticks SUMO may run ahead by default ([`SumoOptions::ahead`]).
+pub const DEFAULT_AHEAD: usize = 16;
 
 /// How to run SUMO.
 #[derive(Clone, Debug)]
 pub struct SumoOptions {
-    /// The network (`-n`).
+    /// The network (`-n`; `.net.xml` or `.net.xml.gz`).
     pub net: PathBuf,
     /// Route files (`-r`); when empty, random trips are generated from [`SumoOptions::trips`].
     pub routes: Vec<PathBuf>,
@@ -72,12 +90,22 @@ pub struct SumoOptions {
     /// Where generated trips are written; `None` uses a fresh directory under the system temp
     /// directory, removed on drop.
     pub work_dir: Option<PathBuf>,
+    /// Ticks SUMO may run ahead of [`TrafficSource::step`] (a reader thread fills a queue this
+    /// long); 0 = lock-step, every step exchanging with SUMO in the caller's thread.
+    pub ahead: usize,
+    /// SUMO steps at most: asking for more ends the traffic. A run sets its tick count, so that
+    /// SUMO running ahead stops where the run stops.
+    pub max_steps: Option<u64>,
+    /// A file for SUMO's stderr (its warnings and errors, line by line as it writes them),
+    /// created or truncated; `None` keeps only the last lines, for error messages.
+    pub log: Option<PathBuf>,
 }
 
 impl SumoOptions {
     /// Defaults for `net`: generated trips ([`TripSpec::default`]), seed 1, 0.1 s steps, a 10 s
-    /// reply timeout, and 30 s to accept the connection (SUMO may load a large network first;
-    /// a SUMO that exits meanwhile is reported at once).
+    /// reply timeout, 30 s to accept the connection (SUMO may load a large network first;
+    /// a SUMO that exits meanwhile is reported at once), [`DEFAULT_AHEAD`] ticks ahead, no step
+    /// limit and no log file.
     pub fn new(net: impl Into<PathBuf>) -> Self {
         SumoOptions {
             net: net.into(),
@@ -90,26 +118,441 @@ impl SumoOptions {
             extra_args: Vec::new(),
             install: None,
             work_dir: None,
+            ahead: DEFAULT_AHEAD,
+            max_steps: None,
+            log: None,
         }
     }
 }
 
-/// SUMO over TraCI as a [`TrafficSource`].
-pub struct TraciTraffic {
-    child: Child,
+/// Why a step gave no agents.
+enum Stop {
+    /// SUMO ended the simulation, or the step limit was reached.
+    Ended(String),
+    /// Anything else.
+    Failed(SumoError),
+}
+
+impl From<SumoError> for Stop {
+    fn from(e: SumoError) -> Self {
+        Stop::Failed(e)
+    }
+}
+
+/// The road users that departed in a step: `(person, SUMO id)`.
+type Newcomers = Vec<(bool, String)>;
+
+/// A road user's size and class, read in the step it departs.
+#[derive(Clone, Copy, Debug)]
+struct Fixed {
+    length: f64,
+    width: f64,
+    kind: AgentKind,
+}
+
+/// [`Fixed`] of every road user subscribed to, by SUMO id (vehicles and persons have separate
+/// id spaces).
+#[derive(Debug, Default)]
+struct FixedTable {
+    vehicles: HashMap<String, Fixed>,
+    persons: HashMap<String, Fixed>,
+}
+
+impl FixedTable {
+    fn of(&self, person: bool, id: &str) -> Option<&Fixed> {
+        if person {
+            self.persons.get(id)
+        } else {
+            self.vehicles.get(id)
+        }
+    }
+}
+
+/// The command ids (subscription, get) of a road user's domain.
+fn domain(person: bool) -> (u8, u8) {
+    if person {
+        (
+            traci::CMD_SUBSCRIBE_PERSON_VARIABLE,
+            traci::CMD_GET_PERSON_VARIABLE,
+        )
+    } else {
+        (
+            traci::CMD_SUBSCRIBE_VEHICLE_VARIABLE,
+            traci::CMD_GET_VEHICLE_VARIABLE,
+        )
+    }
+}
+
+/// Per newcomer: its subscription, then a get of each of its fixed variables.
+fn newcomer_commands(newcomers: &Newcomers) -> Vec<Command> {
+    let mut commands = Vec::new();
+    for (person, id) in newcomers {
+        let (sub, get) = domain(*person);
+        let (vars, fixed): (&[u8], &[u8]) = if *person {
+            (&PERSON_VARS, &PERSON_FIXED)
+        } else {
+            (&VEHICLE_VARS, &VEHICLE_FIXED)
+        };
+        commands.push(Command::subscribe(sub, id, vars));
+        commands.extend(fixed.iter().map(|&v| Command::get(get, v, id)));
+    }
+    commands
+}
+
+/// The TraCI side of a run: the connection, the child, and the agents' bookkeeping. Owned by
+/// the reader thread when SUMO runs ahead.
+struct Session {
     conn: Connection,
+    child: SumoChild,
     stderr: StderrTail,
+    reply_timeout: Duration,
     tracker: AgentTracker,
     step_s: f64,
-    reply_timeout: Duration,
+    /// SUMO steps requested so far.
+    steps: u64,
+    max_steps: u64,
+    /// Sizes and classes of the road users subscribed to.
+    fixed: FixedTable,
+    /// Running ahead: the last step's road users, waiting for its newcomers' first values, which
+    /// come with the next step.
+    carry: Option<(Vec<RawState>, Newcomers)>,
+    /// Running ahead: complete ticks not handed out yet, and then why no more came.
+    ready: VecDeque<Vec<RawState>>,
+    failed: Option<Stop>,
+}
+
+impl Session {
+    /// `getVersion` (API ≥ 20) and the subscription to departures; returns SUMO's version.
+    fn handshake(&mut self) -> Result<String, SumoError> {
+        let reply = self.exchange(
+            &[Command::bare(traci::CMD_GETVERSION)],
+            traci::CMD_GETVERSION,
+        )?;
+        let mut r = Reply::new(&reply, traci::CMD_GETVERSION);
+        r.status(traci::CMD_GETVERSION)?;
+        r.command_length()?;
+        let id = r.u8("getVersion response id")?;
+        if id != traci::CMD_GETVERSION {
+            return Err(r.malformed(format!("response id 0x{id:02x}, expected 0x00")));
+        }
+        let api = r.i32("API version")?;
+        let version = r.string("version string")?;
+        if api < 20 {
+            return Err(SumoError::Refused {
+                command: "getVersion (0x00)".into(),
+                message: format!(
+                    "TraCI API {api} ({version}) is older than the API 20 we speak (SUMO ≥ 1.14)"
+                ),
+            });
+        }
+        let sub = Command::subscribe(
+            traci::CMD_SUBSCRIBE_SIM_VARIABLE,
+            "",
+            &[
+                traci::VAR_DEPARTED_VEHICLES_IDS,
+                traci::VAR_DEPARTED_PERSONS_IDS,
+            ],
+        );
+        let reply = self.exchange(&[sub], traci::CMD_SUBSCRIBE_SIM_VARIABLE)?;
+        let mut r = Reply::new(&reply, traci::CMD_SUBSCRIBE_SIM_VARIABLE);
+        r.status(traci::CMD_SUBSCRIBE_SIM_VARIABLE)?;
+        r.subscription()?;
+        Ok(version)
+    }
+
+    /// One exchange, its failures named after `name`'s command; I/O failures become "SUMO
+    /// exited" (with status and stderr) when the child has ended, a timeout when it is silent, a
+    /// socket error otherwise.
+    fn exchange(&mut self, commands: &[Command], name: u8) -> Result<Vec<u8>, SumoError> {
+        match self.conn.exchange(commands) {
+            Ok(bytes) => Ok(bytes.to_vec()),
+            Err(e) => Err(process::diagnose(
+                &self.child,
+                &self.stderr,
+                e,
+                traci::command_name(name),
+                self.reply_timeout,
+            )),
+        }
+    }
+
+    /// What a failure means: SUMO quits by itself (exit status 0) when its `--end` is reached.
+    fn stop_of(&self, e: SumoError) -> Stop {
+        match e {
+            SumoError::Exited { .. } if self.child.try_wait().is_some_and(|s| s.success()) => {
+                Stop::Ended("SUMO ended the simulation (exit status 0)".into())
+            }
+            e => Stop::Failed(e),
+        }
+    }
+
+    fn limit_reached(&self) -> Stop {
+        Stop::Ended(format!("the {} steps asked for are done", self.max_steps))
+    }
+
+    /// Lock-step: one SUMO step, then the subscription of its newcomers, then the agents.
+    fn next_lockstep(&mut self) -> Result<Vec<Agent>, Stop> {
+        if self.steps >= self.max_steps {
+            return Err(self.limit_reached());
+        }
+        let reply = self
+            .exchange(&[Command::simulation_step(0.0)], traci::CMD_SIMSTEP)
+            .map_err(|e| self.stop_of(e))?;
+        self.steps += 1;
+        let mut r = Reply::new(&reply, traci::CMD_SIMSTEP);
+        let (mut states, newcomers) = read_step(&mut r, &self.fixed)?;
+        expect_end(&r)?;
+        if !newcomers.is_empty() {
+            let name = domain(newcomers[0].0).0;
+            let reply = self
+                .exchange(&newcomer_commands(&newcomers), name)
+                .map_err(|e| self.stop_of(e))?;
+            let mut r = Reply::new(&reply, name);
+            read_first_values(&mut r, &newcomers, &mut self.fixed, &mut states)?;
+            expect_end(&r)?;
+        }
+        Ok(self.tracker.update(states, self.step_s).to_vec())
+    }
+
+    /// Running ahead: the next complete tick.
+    fn next_ahead(&mut self) -> Result<Vec<Agent>, Stop> {
+        loop {
+            if let Some(states) = self.ready.pop_front() {
+                return Ok(self.tracker.update(states, self.step_s).to_vec());
+            }
+            if let Some(stop) = self.failed.take() {
+                return Err(stop);
+            }
+            if let Err(stop) = self.exchange_ahead() {
+                self.failed = Some(stop);
+            }
+        }
+    }
+
+    /// One message: the last step's newcomers' subscriptions, then the next step (within the
+    /// limit). The ticks it completes are queued in `ready` before any error is returned.
+    fn exchange_ahead(&mut self) -> Result<(), Stop> {
+        let step = self.steps < self.max_steps;
+        let (mut states, newcomers) = self.carry.take().unwrap_or_default();
+        let carried = !newcomers.is_empty();
+        if !carried && !step {
+            return Err(self.limit_reached());
+        }
+        let mut commands = newcomer_commands(&newcomers);
+        if step {
+            commands.push(Command::simulation_step(0.0));
+        }
+        let name = if step {
+            traci::CMD_SIMSTEP
+        } else {
+            domain(newcomers[0].0).0
+        };
+        let reply = self
+            .exchange(&commands, name)
+            .map_err(|e| self.stop_of(e))?;
+        let mut r = Reply::new(&reply, name);
+        if carried {
+            read_first_values(&mut r, &newcomers, &mut self.fixed, &mut states)?;
+            self.ready.push_back(states);
+        }
+        if step {
+            self.steps += 1;
+            r.set_command(traci::CMD_SIMSTEP);
+            let (states, newcomers) = read_step(&mut r, &self.fixed)?;
+            if newcomers.is_empty() {
+                self.ready.push_back(states);
+            } else {
+                self.carry = Some((states, newcomers));
+            }
+        }
+        expect_end(&r)?;
+        Ok(())
+    }
+
+    /// Ask SUMO to close (it then flushes outputs such as an `--fcd-output`) and give it
+    /// [`CLOSE_GRACE`] to exit.
+    fn close(&mut self) {
+        if self.child.try_wait().is_some() {
+            return;
+        }
+        if self
+            .conn
+            .send_only(&[Command::bare(traci::CMD_CLOSE)])
+            .is_err()
+        {
+            return;
+        }
+        let start = Instant::now();
+        while start.elapsed() < CLOSE_GRACE && self.child.try_wait().is_none() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+/// A simulation-step reply: the road users' states and the step's newcomers.
+fn read_step(
+    r: &mut Reply<'_>,
+    fixed: &FixedTable,
+) -> Result<(Vec<RawState>, Newcomers), SumoError> {
+    r.status(traci::CMD_SIMSTEP)?;
+    let n = r.i32("subscription count")?;
+    let mut states = Vec::new();
+    let mut newcomers = Vec::new();
+    for _ in 0..n {
+        let sub = r.subscription()?;
+        let person = match sub.response.wrapping_sub(traci::RESPONSE_OFFSET) {
+            traci::CMD_SUBSCRIBE_SIM_VARIABLE => {
+                let (mut vehicles, mut persons) = (Vec::new(), Vec::new());
+                for (var, value) in sub.values {
+                    match (var, value) {
+                        (traci::VAR_DEPARTED_VEHICLES_IDS, Value::StrList(ids)) => vehicles = ids,
+                        (traci::VAR_DEPARTED_PERSONS_IDS, Value::StrList(ids)) => persons = ids,
+                        (var, other) => {
+                            return Err(r.malformed(format!(
+                            "simulation variable 0x{var:02x} = {other:?}, expected a string list"
+                        )))
+                        }
+                    }
+                }
+                newcomers.extend(vehicles.into_iter().map(|v| (false, v)));
+                newcomers.extend(persons.into_iter().map(|p| (true, p)));
+                continue;
+            }
+            traci::CMD_SUBSCRIBE_VEHICLE_VARIABLE => false,
+            _ => true,
+        };
+        let Some(f) = fixed.of(person, &sub.object) else {
+            return Err(r.malformed(format!(
+                "a subscription result for `{}`, which we never subscribed to",
+                sub.object
+            )));
+        };
+        states.extend(raw_state(&sub, person, f).map_err(|d| r.malformed(d))?);
+    }
+    Ok((states, newcomers))
+}
+
+/// The answers to [`newcomer_commands`]: each newcomer's subscription (with its current
+/// values) and fixed variables, recorded in `fixed`; its state appended to `states`.
+fn read_first_values(
+    r: &mut Reply<'_>,
+    newcomers: &Newcomers,
+    fixed: &mut FixedTable,
+    states: &mut Vec<RawState>,
+) -> Result<(), SumoError> {
+    for (person, id) in newcomers {
+        let (sub_cmd, get) = domain(*person);
+        r.status(sub_cmd)?;
+        let sub = r.subscription()?;
+        let vars: &[u8] = if *person {
+            &PERSON_FIXED
+        } else {
+            &VEHICLE_FIXED
+        };
+        let mut f = Fixed {
+            length: f64::NAN,
+            width: f64::NAN,
+            kind: if *person {
+                AgentKind::Pedestrian
+            } else {
+                AgentKind::Car
+            },
+        };
+        for &var in vars {
+            r.status(get)?;
+            match (var, r.get_response(get, var, id)?) {
+                (traci::VAR_LENGTH, Value::Double(v)) => f.length = v,
+                (traci::VAR_WIDTH, Value::Double(v)) => f.width = v,
+                (traci::VAR_VEHICLECLASS, Value::Str(c)) => f.kind = kind_of_vclass(&c),
+                (var, other) => {
+                    return Err(r.malformed(format!(
+                        "variable 0x{var:02x} of `{id}` is {other:?}, not the expected type"
+                    )))
+                }
+            }
+        }
+        for (name, v) in [("length", f.length), ("width", f.width)] {
+            if !v.is_finite() {
+                return Err(r.malformed(format!("`{id}` has no finite {name} ({v})")));
+            }
+        }
+        let table = if *person {
+            &mut fixed.persons
+        } else {
+            &mut fixed.vehicles
+        };
+        table.insert(id.clone(), f);
+        states.extend(raw_state(&sub, *person, &f).map_err(|d| r.malformed(d))?);
+    }
+    Ok(())
+}
+
+fn expect_end(r: &Reply<'_>) -> Result<(), SumoError> {
+    if r.remaining() != 0 {
+        return Err(r.malformed(format!(
+            "{} bytes after the last subscription",
+            r.remaining()
+        )));
+    }
+    Ok(())
+}
+
+/// The reader thread's end of the queue.
+type Tick = Result<Vec<Agent>, Stop>;
+
+/// The reader thread: steps SUMO into `tx` until a failure, the limit, or `stop`; hands the
+/// session back for closing.
+fn read_ahead(mut session: Session, tx: SyncSender<Tick>, stop: Arc<AtomicBool>) -> Session {
+    while !stop.load(Ordering::Acquire) {
+        let tick = session.next_ahead();
+        let last = tick.is_err();
+        if tx.send(tick).is_err() || last {
+            break;
+        }
+    }
+    session
+}
+
+/// Where the ticks come from.
+enum Source {
+    /// Lock-step, in the caller's thread.
+    LockStep(Box<Session>),
+    /// The reader thread's queue.
+    Ahead {
+        rx: Receiver<Tick>,
+        stop: Arc<AtomicBool>,
+        thread: JoinHandle<Session>,
+    },
+    /// Closed.
+    Closed,
+}
+
+/// SUMO over TraCI as a [`TrafficSource`].
+pub struct TraciTraffic {
+    source: Source,
+    agents: Vec<Agent>,
+    step_s: f64,
+    /// Ticks handed out.
     steps: u64,
     version: String,
-    temp_dir: Option<PathBuf>,
+    child: SumoChild,
+    stderr: StderrTail,
+    /// A handle on the TraCI socket, to wake a reader thread stuck on a hung SUMO.
+    socket: Option<TcpStream>,
+    /// Dropped last: kills and reaps the child, removes the generated trips.
+    _leftovers: Leftovers,
 }
 
 impl TraciTraffic {
-    /// Start SUMO and connect to it.
+    /// Start SUMO and connect to it; without route files, random trips are generated for the
+    /// network (read for that).
     pub fn launch(opts: &SumoOptions) -> Result<TraciTraffic, SumoError> {
+        Self::launch_on(opts, None)
+    }
+
+    /// [`TraciTraffic::launch`] with the network already read (for random trips; `None` reads it
+    /// when trips are to be generated).
+    pub fn launch_on(opts: &SumoOptions, net: Option<&NetInfo>) -> Result<TraciTraffic, SumoError> {
         let install = match &opts.install {
             Some(i) => i.clone(),
             None => find_sumo()?,
@@ -118,7 +561,14 @@ impl TraciTraffic {
         for r in &opts.routes {
             process::require_file(r)?;
         }
-        let (routes, temp_dir) = routes_for(opts)?;
+        let leftovers = Leftovers::new();
+        let routes = match net {
+            Some(net) if opts.routes.is_empty() => vec![write_trips(opts, net, &leftovers)?],
+            None if opts.routes.is_empty() => {
+                vec![write_trips(opts, &read_roads(&opts.net)?, &leftovers)?]
+            }
+            _ => opts.routes.clone(),
+        };
         let port = process::free_port()?;
         let mut args: Vec<String> = vec![
             "-n".into(),
@@ -144,34 +594,57 @@ impl TraciTraffic {
             args.extend(["--ignore-route-errors".into(), "true".into()]);
         }
         args.extend(opts.extra_args.iter().cloned());
-        let (mut child, stderr) = process::spawn(&install, &args)?;
-        let stream = match process::connect(&mut child, port, opts.connect_timeout, &stderr) {
-            Ok(s) => s,
-            Err(e) => {
-                let _ = child.kill();
-                let _ = child.wait();
-                return Err(e);
-            }
-        };
+        let (child, stderr) = process::spawn(&install, &args, opts.log.as_deref(), &leftovers)?;
+        // On an error from here on, `leftovers` kills and reaps the child.
+        let stream = process::connect(&child, port, opts.connect_timeout, &stderr)?;
         stream
             .set_read_timeout(Some(opts.reply_timeout))
             .map_err(|source| SumoError::Socket {
                 command: "setup".into(),
                 source,
             })?;
-        let mut traffic = TraciTraffic {
-            child,
+        let socket = stream.try_clone().ok();
+        let mut session = Session {
             conn: Connection::new(stream),
-            stderr,
+            child: child.clone(),
+            stderr: stderr.clone(),
+            reply_timeout: opts.reply_timeout,
             tracker: AgentTracker::default(),
             step_s: opts.step_s,
-            reply_timeout: opts.reply_timeout,
             steps: 0,
-            version: String::new(),
-            temp_dir,
+            max_steps: opts.max_steps.unwrap_or(u64::MAX),
+            fixed: FixedTable::default(),
+            carry: None,
+            ready: VecDeque::new(),
+            failed: None,
         };
-        traffic.handshake()?;
-        Ok(traffic)
+        let version = session.handshake()?;
+        let source = if opts.ahead == 0 {
+            Source::LockStep(Box::new(session))
+        } else {
+            let (tx, rx) = std::sync::mpsc::sync_channel(opts.ahead);
+            let stop = Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            let thread = std::thread::Builder::new()
+                .name("sumo-traci".into())
+                .spawn(move || read_ahead(session, tx, flag))
+                .map_err(|source| SumoError::Socket {
+                    command: "starting the TraCI reader thread".into(),
+                    source,
+                })?;
+            Source::Ahead { rx, stop, thread }
+        };
+        Ok(TraciTraffic {
+            source,
+            agents: Vec::new(),
+            step_s: opts.step_s,
+            steps: 0,
+            version,
+            child,
+            stderr,
+            socket,
+            _leftovers: leftovers,
+        })
     }
 
     /// The SUMO process id (to watch it, or to stop it from outside).
@@ -184,127 +657,48 @@ impl TraciTraffic {
         &self.version
     }
 
-    fn handshake(&mut self) -> Result<(), SumoError> {
-        let reply = self.exchange(
-            &[Command::bare(traci::CMD_GETVERSION)],
-            traci::CMD_GETVERSION,
-        )?;
-        let mut r = Reply::new(&reply, traci::CMD_GETVERSION);
-        r.status(traci::CMD_GETVERSION)?;
-        r.command_length()?;
-        let id = r.u8("getVersion response id")?;
-        if id != traci::CMD_GETVERSION {
-            return Err(r.malformed(format!("response id 0x{id:02x}, expected 0x00")));
-        }
-        let api = r.i32("API version")?;
-        self.version = r.string("version string")?;
-        if api < 20 {
-            return Err(SumoError::Refused {
-                command: "getVersion (0x00)".into(),
-                message: format!(
-                    "TraCI API {api} ({}) is older than the API 20 we speak (SUMO ≥ 1.14)",
-                    self.version
-                ),
-            });
-        }
-        let sub = Command::subscribe(
-            traci::CMD_SUBSCRIBE_SIM_VARIABLE,
-            "",
-            &[
-                traci::VAR_DEPARTED_VEHICLES_IDS,
-                traci::VAR_DEPARTED_PERSONS_IDS,
-            ],
-        );
-        let reply = self.exchange(&[sub], traci::CMD_SUBSCRIBE_SIM_VARIABLE)?;
-        let mut r = Reply::new(&reply, traci::CMD_SUBSCRIBE_SIM_VARIABLE);
-        r.status(traci::CMD_SUBSCRIBE_SIM_VARIABLE)?;
-        r.subscription()?;
-        Ok(())
+    /// SUMO's warnings so far (lines of its stderr starting with `Warning:`).
+    pub fn sumo_warnings(&self) -> usize {
+        self.stderr.warnings()
     }
 
-    /// One exchange; I/O failures become "SUMO exited" (with status and stderr) when the child
-    /// has ended, a timeout when it is silent, a socket error otherwise.
-    fn exchange(&mut self, commands: &[Command], first: u8) -> Result<Vec<u8>, SumoError> {
-        match self.conn.exchange(commands) {
-            Ok(bytes) => Ok(bytes.to_vec()),
-            Err(e) => Err(process::diagnose(
-                &mut self.child,
-                &self.stderr,
-                e,
-                traci::command_name(first),
-                self.reply_timeout,
-            )),
-        }
-    }
-
-    /// Run one SUMO step and collect every road user's state.
-    fn advance(&mut self) -> Result<Vec<RawState>, SumoError> {
-        let reply = self.exchange(&[Command::simulation_step(0.0)], traci::CMD_SIMSTEP)?;
-        let mut r = Reply::new(&reply, traci::CMD_SIMSTEP);
-        r.status(traci::CMD_SIMSTEP)?;
-        let n = r.i32("subscription count")?;
-        let mut states = Vec::new();
-        let (mut departed_vehicles, mut departed_persons) = (Vec::new(), Vec::new());
-        for _ in 0..n {
-            let sub = r.subscription()?;
-            match sub.response.wrapping_sub(traci::RESPONSE_OFFSET) {
-                traci::CMD_SUBSCRIBE_SIM_VARIABLE => {
-                    for (var, value) in sub.values {
-                        match (var, value) {
-                            (traci::VAR_DEPARTED_VEHICLES_IDS, Value::StrList(ids)) => departed_vehicles = ids,
-                            (traci::VAR_DEPARTED_PERSONS_IDS, Value::StrList(ids)) => departed_persons = ids,
-                            (var, other) => return Err(r.malformed(format!("simulation variable 0x{var:02x} = {other:?}, expected a string list"))),
-                        }
+    /// Stop stepping and ask SUMO to close; the reader thread, if any, is stopped first (woken
+    /// by shutting the socket if SUMO hangs).
+    fn close(&mut self) {
+        let session = match std::mem::replace(&mut self.source, Source::Closed) {
+            Source::LockStep(session) => Some(*session),
+            Source::Ahead { rx, stop, thread } => {
+                stop.store(true, Ordering::Release);
+                // A thread blocked on the full queue wakes with an error.
+                drop(rx);
+                let start = Instant::now();
+                while !thread.is_finished() && start.elapsed() < CLOSE_GRACE {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                if !thread.is_finished() {
+                    if let Some(s) = &self.socket {
+                        let _ = s.shutdown(Shutdown::Both);
                     }
                 }
-                traci::CMD_SUBSCRIBE_VEHICLE_VARIABLE => {
-                    states.extend(raw_state(&sub, false).map_err(|d| r.malformed(d))?)
-                }
-                _ => states.extend(raw_state(&sub, true).map_err(|d| r.malformed(d))?),
+                thread.join().ok()
             }
+            Source::Closed => None,
+        };
+        if let Some(mut session) = session {
+            session.close();
         }
-        if r.remaining() != 0 {
-            return Err(r.malformed(format!(
-                "{} bytes after the last subscription",
-                r.remaining()
-            )));
-        }
-        let subscribe: Vec<(u8, Command)> = departed_vehicles
-            .iter()
-            .map(|v| {
-                (
-                    traci::CMD_SUBSCRIBE_VEHICLE_VARIABLE,
-                    Command::subscribe(traci::CMD_SUBSCRIBE_VEHICLE_VARIABLE, v, &VEHICLE_VARS),
-                )
-            })
-            .chain(departed_persons.iter().map(|p| {
-                (
-                    traci::CMD_SUBSCRIBE_PERSON_VARIABLE,
-                    Command::subscribe(traci::CMD_SUBSCRIBE_PERSON_VARIABLE, p, &PERSON_VARS),
-                )
-            }))
-            .collect();
-        if !subscribe.is_empty() {
-            let commands: Vec<Command> = subscribe.iter().map(|(_, c)| c.clone()).collect();
-            let reply = self.exchange(&commands, subscribe[0].0)?;
-            let mut r = Reply::new(&reply, subscribe[0].0);
-            for (id, _) in &subscribe {
-                r.status(*id)?;
-                let sub = r.subscription()?;
-                states.extend(
-                    raw_state(&sub, *id == traci::CMD_SUBSCRIBE_PERSON_VARIABLE)
-                        .map_err(|d| r.malformed(d))?,
-                );
-            }
-        }
-        Ok(states)
     }
 }
 
-/// The raw state in one vehicle or person subscription result; `None` while the road user is
-/// off the road (teleporting, parked off-lane, or riding inside a vehicle): SUMO then reports
-/// [`traci::INVALID_DOUBLE`] as its position, and its FCD output omits it too.
-fn raw_state(sub: &SubscriptionResult, person: bool) -> Result<Option<RawState>, String> {
+/// The raw state in one vehicle or person subscription result, with the size and class read at
+/// its departure; `None` while the road user is off the road (teleporting, parked off-lane, or
+/// riding inside a vehicle): SUMO then reports [`traci::INVALID_DOUBLE`] as its position, and its
+/// FCD output omits it too.
+fn raw_state(
+    sub: &SubscriptionResult,
+    person: bool,
+    fixed: &Fixed,
+) -> Result<Option<RawState>, String> {
     let mut s = RawState {
         person,
         name: sub.object.clone(),
@@ -313,25 +707,16 @@ fn raw_state(sub: &SubscriptionResult, person: bool) -> Result<Option<RawState>,
         angle_deg: f64::NAN,
         speed: f64::NAN,
         acceleration: None,
-        kind: if person {
-            AgentKind::Pedestrian
-        } else {
-            AgentKind::Car
-        },
-        length: f64::NAN,
-        width: f64::NAN,
+        kind: fixed.kind,
+        length: fixed.length,
+        width: fixed.width,
     };
-    let mut vclass = None;
     for (var, value) in &sub.values {
         match (*var, value) {
             (traci::VAR_POSITION, Value::Position(x, y)) => (s.x, s.y) = (*x, *y),
             (traci::VAR_ANGLE, Value::Double(v)) => s.angle_deg = *v,
             (traci::VAR_SPEED, Value::Double(v)) => s.speed = *v,
             (traci::VAR_ACCELERATION, Value::Double(v)) => s.acceleration = Some(*v),
-            (traci::VAR_LENGTH, Value::Double(v)) => s.length = *v,
-            (traci::VAR_WIDTH, Value::Double(v)) => s.width = *v,
-            (traci::VAR_VEHICLECLASS, Value::Str(c)) => vclass = Some(c.clone()),
-            (traci::VAR_TYPE, Value::Str(_)) => {}
             (var, Value::Error(msg)) => {
                 return Err(format!(
                     "SUMO could not give variable 0x{var:02x} of `{}`: {msg}",
@@ -350,8 +735,6 @@ fn raw_state(sub: &SubscriptionResult, person: bool) -> Result<Option<RawState>,
         ("position", s.x),
         ("angle", s.angle_deg),
         ("speed", s.speed),
-        ("length", s.length),
-        ("width", s.width),
     ] {
         if !v.is_finite() {
             return Err(format!(
@@ -362,9 +745,6 @@ fn raw_state(sub: &SubscriptionResult, person: bool) -> Result<Option<RawState>,
     }
     if s.x <= traci::INVALID_DOUBLE || s.y <= traci::INVALID_DOUBLE {
         return Ok(None);
-    }
-    if let Some(c) = vclass {
-        s.kind = kind_of_vclass(&c);
     }
     Ok(Some(s))
 }
@@ -379,24 +759,54 @@ impl TrafficSource for TraciTraffic {
             }
             .into());
         }
-        let states = match self.advance() {
-            Ok(states) => states,
-            // SUMO quits by itself (exit status 0) when its `--end` is reached.
-            Err(SumoError::Exited { .. }) if matches!(self.child.try_wait(), Ok(Some(s)) if s.success()) =>
-            {
-                return Err(TrafficError::Ended {
-                    at_s: self.steps as f64 * self.step_s,
-                    reason: "SUMO ended the simulation (exit status 0)".into(),
-                });
-            }
-            Err(e) => return Err(e.into()),
+        let tick = match &mut self.source {
+            Source::LockStep(session) => session.next_lockstep(),
+            Source::Ahead { rx, .. } => rx.recv().unwrap_or_else(|_| {
+                Err(Stop::Failed(SumoError::Socket {
+                    command: "reading ahead".into(),
+                    source: std::io::Error::other("the TraCI reader thread stopped"),
+                }))
+            }),
+            Source::Closed => Err(Stop::Ended("the TraCI connection is closed".into())),
         };
-        self.steps += 1;
-        Ok(self.tracker.update(states, self.step_s))
+        match tick {
+            Ok(agents) => {
+                self.agents = agents;
+                self.steps += 1;
+                Ok(&self.agents)
+            }
+            Err(Stop::Ended(reason)) => Err(TrafficError::Ended {
+                at_s: self.steps as f64 * self.step_s,
+                reason,
+            }),
+            Err(Stop::Failed(e)) => Err(e.into()),
+        }
     }
 
     fn describe(&self) -> String {
         format!("sumo-traci {}", self.version.trim_start_matches("SUMO "))
+    }
+
+    /// Close SUMO (it flushes its outputs), reap it, and say how many warnings it wrote and
+    /// where its log is.
+    fn finish(&mut self) -> Vec<String> {
+        self.close();
+        let start = Instant::now();
+        while start.elapsed() < CLOSE_GRACE && self.child.try_wait().is_none() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        self.child.kill_and_reap();
+        self.stderr.wait_closed();
+        let n = self.stderr.warnings();
+        let count = match n {
+            0 => "no warnings".to_string(),
+            1 => "1 warning".to_string(),
+            n => format!("{n} warnings"),
+        };
+        vec![match &self.stderr.log {
+            Some(log) => format!("SUMO wrote {count} ({})", log.display()),
+            None => format!("SUMO wrote {count}"),
+        }]
     }
 }
 
@@ -404,55 +814,47 @@ impl TrafficSource for TraciTraffic {
 const CLOSE_GRACE: Duration = Duration::from_secs(1);
 
 impl Drop for TraciTraffic {
-    /// Ask SUMO to close (it then flushes outputs such as an `--fcd-output`), give it
-    /// [`CLOSE_GRACE`], then kill it; always reap the child.
+    /// Ask SUMO to close and give it `CLOSE_GRACE`; `leftovers` then kills and reaps it and
+    /// removes the generated trips.
     fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let closed = self
-                .conn
-                .send_only(&[Command::bare(traci::CMD_CLOSE)])
-                .is_ok();
-            let start = std::time::Instant::now();
-            while closed && start.elapsed() < CLOSE_GRACE {
-                if !matches!(self.child.try_wait(), Ok(None)) {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            let _ = self.child.kill();
-        }
-        let _ = self.child.wait();
-        if let Some(dir) = &self.temp_dir {
-            let _ = std::fs::remove_dir_all(dir);
-        }
+        self.close();
     }
 }
 
-/// The route files to run, writing random trips when none are given.
-fn routes_for(opts: &SumoOptions) -> Result<(Vec<PathBuf>, Option<PathBuf>), SumoError> {
-    if !opts.routes.is_empty() {
-        return Ok((opts.routes.clone(), None));
-    }
-    let (dir, temp) = match &opts.work_dir {
-        Some(d) => (d.clone(), None),
+/// Write random trips for `net` into the work directory, or a fresh temporary one registered
+/// in `leftovers`.
+fn write_trips(
+    opts: &SumoOptions,
+    net: &NetInfo,
+    leftovers: &Leftovers,
+) -> Result<PathBuf, SumoError> {
+    let dir = match &opts.work_dir {
+        Some(d) => {
+            std::fs::create_dir_all(d).map_err(|source| SumoError::Write {
+                path: d.clone(),
+                source,
+            })?;
+            d.clone()
+        }
         None => {
             let d =
                 std::env::temp_dir().join(format!("civs-sumo-{}-{}", std::process::id(), unique()));
-            (d.clone(), Some(d))
+            leftovers
+                .create_temp_dir(&d)
+                .map_err(|source| SumoError::Write {
+                    path: d.clone(),
+                    source,
+                })?;
+            d
         }
     };
-    std::fs::create_dir_all(&dir).map_err(|source| SumoError::Write {
-        path: dir.clone(),
-        source,
-    })?;
-    let net = read_roads(&opts.net)?;
     let file = dir.join("civs-trips.rou.xml");
-    write_random_trips(&net, &opts.trips, opts.seed, &file)?;
-    Ok((vec![file], temp))
+    write_random_trips(net, &opts.trips, opts.seed, &file)?;
+    Ok(file)
 }
 
 fn unique() -> u64 {
-    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::atomic::AtomicU64;
     static NEXT: AtomicU64 = AtomicU64::new(0);
     NEXT.fetch_add(1, Ordering::Relaxed)
 }

@@ -41,9 +41,23 @@ impl SumoSearch {
     }
 }
 
-/// Find SUMO through this process's `SUMO_HOME` and `PATH`.
+/// Find SUMO through this process's `SUMO_HOME` and `PATH`. A success is remembered for as
+/// long as both stay the same (asking the wheel's Python costs a few hundred milliseconds).
 pub fn find_sumo() -> Result<SumoInstall, SumoError> {
-    find_sumo_in(&SumoSearch::from_env())
+    type Found = Vec<((Option<OsString>, Option<OsString>), SumoInstall)>;
+    static FOUND: std::sync::Mutex<Found> = std::sync::Mutex::new(Vec::new());
+    let search = SumoSearch::from_env();
+    let key = (search.sumo_home.clone(), search.path.clone());
+    if let Ok(found) = FOUND.lock() {
+        if let Some((_, install)) = found.iter().find(|(k, _)| *k == key) {
+            return Ok(install.clone());
+        }
+    }
+    let install = find_sumo_in(&search)?;
+    if let Ok(mut found) = FOUND.lock() {
+        found.push((key, install.clone()));
+    }
+    Ok(install)
 }
 
 /// Find SUMO through the given `SUMO_HOME` and `PATH` values.

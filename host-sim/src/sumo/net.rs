@@ -14,7 +14,7 @@
 //! - Coordinates unchanged (see [`coords`](super::coords)); `netOffset` is recorded in
 //!   [`NetInfo::net_offset`].
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use quick_xml::events::Event;
 
@@ -99,12 +99,26 @@ impl EdgeInfo {
 /// Everything read from a network: the map and what trip generation needs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NetInfo {
+    /// The network file (named in errors about what it cannot hold).
+    pub path: PathBuf,
     /// The map.
     pub map: Map,
     /// `<location netOffset>`, metres; already contained in every coordinate of the map.
     pub net_offset: (f64, f64),
     /// Normal edges in file order.
     pub edges: Vec<EdgeInfo>,
+}
+
+impl NetInfo {
+    /// Whether trips of `class` can be generated here: at least two edges admit it.
+    pub fn holds(&self, class: TripClass) -> bool {
+        self.edges
+            .iter()
+            .filter(|e| e.allows(class))
+            .take(2)
+            .count()
+            == 2
+    }
 }
 
 /// Read a SUMO network and, optionally, an additional file with `<poly>`/`<poi>` occluders.
@@ -225,6 +239,7 @@ pub fn read_roads(net: &Path) -> Result<NetInfo, SumoError> {
         obstacles: Vec::new(),
     };
     Ok(NetInfo {
+        path: net.to_path_buf(),
         map,
         net_offset,
         edges,

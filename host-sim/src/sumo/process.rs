@@ -1,29 +1,42 @@
-//! The SUMO child process: starting it, draining its stderr, finding a free port, connecting,
-//! and telling "SUMO exited" from "SUMO hangs" when an exchange fails.
+//! The SUMO child process: starting it, draining its stderr (into a log file when asked),
+//! finding a free port, connecting, and telling "SUMO exited" from "SUMO hangs" when an exchange
+//! fails.
 
 use std::collections::VecDeque;
-use std::io::{BufRead, BufReader};
+use std::fs::File;
+use std::io::{BufRead, BufReader, Write};
 use std::net::{Ipv4Addr, SocketAddr, TcpListener, TcpStream};
-use std::path::Path;
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use super::cleanup::{Leftovers, SumoChild};
 use super::install::SumoInstall;
 use super::SumoError;
 
 /// Lines of SUMO's stderr kept for error messages.
 const STDERR_LINES: usize = 20;
 
-/// SUMO's stderr, drained by a thread; the last [`STDERR_LINES`] lines are kept.
+/// SUMO's stderr, drained by a thread: the last [`STDERR_LINES`] lines are kept, every line is
+/// written to the log file when there is one, and SUMO's warnings (lines starting with
+/// `Warning:`) are counted.
 #[derive(Clone, Default)]
 pub(crate) struct StderrTail {
     lines: Arc<Mutex<VecDeque<String>>>,
     closed: Arc<AtomicBool>,
+    warnings: Arc<AtomicUsize>,
+    /// Where every line goes.
+    pub log: Option<PathBuf>,
 }
 
 impl StderrTail {
+    /// SUMO's warnings so far.
+    pub fn warnings(&self) -> usize {
+        self.warnings.load(Ordering::Acquire)
+    }
+
     /// The kept lines, or `(nothing)`.
     pub fn text(&self) -> String {
         let lines = self
@@ -39,7 +52,7 @@ impl StderrTail {
     }
 
     /// Wait (at most 1 s) until SUMO's stderr is closed, so its last words are in.
-    fn wait_closed(&self) {
+    pub fn wait_closed(&self) {
         let start = Instant::now();
         while !self.closed.load(Ordering::Acquire) && start.elapsed() < Duration::from_secs(1) {
             std::thread::sleep(Duration::from_millis(10));
@@ -47,13 +60,23 @@ impl StderrTail {
     }
 }
 
-/// Start `install.sumo` with `args`: stdout discarded, stderr drained into a [`StderrTail`].
+/// Start `install.sumo` with `args`, registered in `leftovers`: stdout discarded, stderr
+/// drained into a [`StderrTail`] and, with `log`, into that file (created or truncated).
 /// `SUMO_HOME` is set for the child when we know it and the caller's environment has none (SUMO
 /// then validates its XML inputs instead of warning).
 pub(crate) fn spawn(
     install: &SumoInstall,
     args: &[String],
-) -> Result<(Child, StderrTail), SumoError> {
+    log: Option<&Path>,
+    leftovers: &Leftovers,
+) -> Result<(SumoChild, StderrTail), SumoError> {
+    let mut log_file = match log {
+        Some(path) => Some(File::create(path).map_err(|source| SumoError::Write {
+            path: path.to_path_buf(),
+            source,
+        })?),
+        None => None,
+    };
     let mut command = Command::new(&install.sumo);
     command
         .args(args)
@@ -63,15 +86,32 @@ pub(crate) fn spawn(
     if let (Some(home), None) = (&install.home, std::env::var_os("SUMO_HOME")) {
         command.env("SUMO_HOME", home);
     }
-    let mut child = command.spawn().map_err(|source| SumoError::Spawn {
-        program: install.sumo.clone(),
-        source,
+    let mut pipe = None;
+    let child = leftovers.spawn(|| {
+        let mut child = command.spawn().map_err(|source| SumoError::Spawn {
+            program: install.sumo.clone(),
+            source,
+        })?;
+        pipe = child.stderr.take();
+        Ok::<_, SumoError>(child)
     })?;
-    let tail = StderrTail::default();
-    if let Some(pipe) = child.stderr.take() {
+    let tail = StderrTail {
+        log: log.map(Path::to_path_buf),
+        ..StderrTail::default()
+    };
+    if let Some(pipe) = pipe {
         let t = tail.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(pipe).lines().map_while(Result::ok) {
+                if let Some(f) = log_file.as_mut() {
+                    // A full disk loses the log, not the run.
+                    if writeln!(f, "{line}").is_err() {
+                        log_file = None;
+                    }
+                }
+                if line.starts_with("Warning:") {
+                    t.warnings.fetch_add(1, Ordering::AcqRel);
+                }
                 if let Ok(mut l) = t.lines.lock() {
                     if l.len() == STDERR_LINES {
                         l.pop_front();
@@ -100,7 +140,7 @@ pub(crate) fn free_port() -> Result<u16, SumoError> {
 /// Connect to SUMO on `port`, retrying until `timeout`; a child that exits meanwhile is reported
 /// as such.
 pub(crate) fn connect(
-    child: &mut Child,
+    child: &SumoChild,
     port: u16,
     timeout: Duration,
     stderr: &StderrTail,
@@ -111,7 +151,7 @@ pub(crate) fn connect(
         match TcpStream::connect_timeout(&addr, Duration::from_millis(500)) {
             Ok(s) => return Ok(s),
             Err(source) => {
-                if let Ok(Some(status)) = child.try_wait() {
+                if let Some(status) = child.try_wait() {
                     return Err(exited(
                         status,
                         stderr,
@@ -134,10 +174,14 @@ pub(crate) fn connect(
 /// The "SUMO exited" error.
 pub(crate) fn exited(status: ExitStatus, stderr: &StderrTail, during: &str) -> SumoError {
     stderr.wait_closed();
+    let mut stderr_tail = stderr.text();
+    if let Some(log) = &stderr.log {
+        stderr_tail.push_str(&format!("\n(all of it in {})", log.display()));
+    }
     SumoError::Exited {
         status: describe_status(status),
         during: during.to_string(),
-        stderr_tail: stderr.text(),
+        stderr_tail,
     }
 }
 
@@ -163,7 +207,7 @@ pub(crate) fn describe_status(status: ExitStatus) -> String {
 
 /// Why an exchange failed: the child exited, the reply timed out, or the socket broke.
 pub(crate) fn diagnose(
-    child: &mut Child,
+    child: &SumoChild,
     stderr: &StderrTail,
     e: std::io::Error,
     command: &str,
@@ -176,7 +220,7 @@ pub(crate) fn diagnose(
     // A dead child shows as EOF or a reset before the OS reports its exit: give it 1 s.
     let polls = if silent { 1 } else { 20 };
     for _ in 0..polls {
-        if let Ok(Some(status)) = child.try_wait() {
+        if let Some(status) = child.try_wait() {
             return exited(status, stderr, command);
         }
         if !silent {

@@ -31,6 +31,10 @@ pub const CMD_SUBSCRIBE_VEHICLE_VARIABLE: u8 = 0xd4;
 pub const CMD_SUBSCRIBE_SIM_VARIABLE: u8 = 0xdb;
 /// Subscribe to person variables.
 pub const CMD_SUBSCRIBE_PERSON_VARIABLE: u8 = 0xde;
+/// Get one vehicle variable.
+pub const CMD_GET_VEHICLE_VARIABLE: u8 = 0xa4;
+/// Get one person variable.
+pub const CMD_GET_PERSON_VARIABLE: u8 = 0xae;
 /// A subscription response's id is its command's id + 0x10.
 pub const RESPONSE_OFFSET: u8 = 0x10;
 
@@ -78,6 +82,8 @@ pub fn command_name(id: u8) -> &'static str {
         CMD_SUBSCRIBE_VEHICLE_VARIABLE => "vehicle variable subscription (0xd4)",
         CMD_SUBSCRIBE_SIM_VARIABLE => "simulation variable subscription (0xdb)",
         CMD_SUBSCRIBE_PERSON_VARIABLE => "person variable subscription (0xde)",
+        CMD_GET_VEHICLE_VARIABLE => "get vehicle variable (0xa4)",
+        CMD_GET_PERSON_VARIABLE => "get person variable (0xae)",
         _ => "TraCI command",
     }
 }
@@ -106,6 +112,14 @@ impl Command {
             id: CMD_SIMSTEP,
             content: target_s.to_be_bytes().to_vec(),
         }
+    }
+
+    /// Get `variable` of `object` in the domain `cmd` (e.g. [`CMD_GET_VEHICLE_VARIABLE`]).
+    pub fn get(cmd: u8, variable: u8, object: &str) -> Self {
+        let mut content = Vec::with_capacity(5 + object.len());
+        content.push(variable);
+        put_string(&mut content, object);
+        Command { id: cmd, content }
     }
 
     /// Subscribe `object` of the domain `cmd` to `variables` for the whole run.
@@ -379,22 +393,7 @@ impl Reply<'_> {
             let value = if status != 0 {
                 Value::Error(self.typed_string("variable error")?)
             } else {
-                let at = self.pos;
-                match self.u8("value type")? {
-                    TYPE_DOUBLE => Value::Double(self.f64("double")?),
-                    TYPE_STRING => Value::Str(self.string("string")?),
-                    TYPE_STRINGLIST => Value::StrList(self.string_list("string list")?),
-                    TYPE_POSITION_2D => Value::Position(self.f64("x")?, self.f64("y")?),
-                    other => {
-                        return Err(SumoError::Malformed {
-                            command: command_name(self.command).to_string(),
-                            offset: at,
-                            detail: format!(
-                                "variable 0x{var:02x} has unsupported type tag 0x{other:02x}"
-                            ),
-                        })
-                    }
-                }
+                self.value(var)?
             };
             values.push((var, value));
         }
@@ -403,6 +402,46 @@ impl Reply<'_> {
             object,
             values,
         })
+    }
+
+    /// A typed value of variable `var` (for its error message).
+    fn value(&mut self, var: u8) -> Result<Value, SumoError> {
+        let at = self.pos;
+        Ok(match self.u8("value type")? {
+            TYPE_DOUBLE => Value::Double(self.f64("double")?),
+            TYPE_STRING => Value::Str(self.string("string")?),
+            TYPE_STRINGLIST => Value::StrList(self.string_list("string list")?),
+            TYPE_POSITION_2D => Value::Position(self.f64("x")?, self.f64("y")?),
+            other => {
+                return Err(SumoError::Malformed {
+                    command: command_name(self.command).to_string(),
+                    offset: at,
+                    detail: format!("variable 0x{var:02x} has unsupported type tag 0x{other:02x}"),
+                })
+            }
+        })
+    }
+
+    /// The answer to [`Command::get`]`(cmd, var, object)` after its status: the response
+    /// command `[len][cmd + 0x10][var][object][typed value]`.
+    pub fn get_response(&mut self, cmd: u8, var: u8, object: &str) -> Result<Value, SumoError> {
+        self.command_length()?;
+        let at = self.pos;
+        let response = self.u8("get response id")?;
+        let got_var = self.u8("get response variable")?;
+        let got_object = self.string("get response object id")?;
+        if response != cmd.wrapping_add(RESPONSE_OFFSET) || got_var != var || got_object != object {
+            return Err(SumoError::Malformed {
+                command: command_name(self.command).to_string(),
+                offset: at,
+                detail: format!(
+                    "response 0x{response:02x} for variable 0x{got_var:02x} of `{got_object}`, \
+                     expected 0x{:02x} for 0x{var:02x} of `{object}`",
+                    cmd.wrapping_add(RESPONSE_OFFSET)
+                ),
+            });
+        }
+        self.value(var)
     }
 }
 

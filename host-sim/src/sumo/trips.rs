@@ -9,6 +9,11 @@
 //! (`departPos="random_free"`, best lane). Persons walk from edge to edge (`<walk>` chains).
 //! Trips SUMO cannot route (disconnected parts of a network) are dropped by SUMO
 //! (`--ignore-route-errors`), with a warning on its stderr.
+//!
+//! A class needs at least two edges that admit it ([`NetInfo::holds`]); many converted town maps
+//! have no edge open to pedestrians, for instance. [`TripSpec::unfit`] lists the classes a network
+//! cannot hold, so that a caller can leave them out ([`TripSpec::set_count`]) and say so;
+//! [`random_trips`] refuses a spec that asks for one, naming the network.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -128,6 +133,45 @@ impl Default for TripSpec {
     }
 }
 
+impl TripSpec {
+    /// How many road users of `class` are asked for (`Passenger`: the connected cars).
+    pub fn count(&self, class: TripClass) -> usize {
+        self.counts()[class as usize]
+    }
+
+    /// Ask for `n` road users of `class`.
+    pub fn set_count(&mut self, class: TripClass, n: usize) {
+        *match class {
+            TripClass::Passenger => &mut self.connected,
+            TripClass::Bus => &mut self.buses,
+            TripClass::Truck => &mut self.trucks,
+            TripClass::Bicycle => &mut self.bicycles,
+            TripClass::Pedestrian => &mut self.pedestrians,
+        } = n;
+    }
+
+    /// The counts in the order of [`TripClass::ALL`] (and of [`GENERATED_TYPES`]).
+    pub fn counts(&self) -> [usize; 5] {
+        [
+            self.connected,
+            self.buses,
+            self.trucks,
+            self.bicycles,
+            self.pedestrians,
+        ]
+    }
+
+    /// The classes asked for that `net` cannot hold (fewer than two edges admit them), with how
+    /// many of each were asked for.
+    pub fn unfit(&self, net: &NetInfo) -> Vec<(TripClass, usize)> {
+        TripClass::ALL
+            .into_iter()
+            .map(|c| (c, self.count(c)))
+            .filter(|&(c, n)| n > 0 && !net.holds(c))
+            .collect()
+    }
+}
+
 /// Write random trips for `net` to `out` (a SUMO route file).
 pub fn write_random_trips(
     net: &NetInfo,
@@ -135,28 +179,28 @@ pub fn write_random_trips(
     seed: u64,
     out: &Path,
 ) -> Result<(), SumoError> {
-    let text = random_trips(net, spec, seed, out)?;
+    let text = random_trips(net, spec, seed)?;
     std::fs::write(out, text).map_err(|source| SumoError::Write {
         path: out.to_path_buf(),
         source,
     })
 }
 
-/// The route-file text of [`write_random_trips`]; `out` only names the file in errors.
-pub fn random_trips(
-    net: &NetInfo,
-    spec: &TripSpec,
-    seed: u64,
-    out: &Path,
-) -> Result<String, SumoError> {
+/// The route-file text of [`write_random_trips`]. A class `net` cannot hold
+/// ([`TripSpec::unfit`]) is an error naming the network.
+pub fn random_trips(net: &NetInfo, spec: &TripSpec, seed: u64) -> Result<String, SumoError> {
+    if let Some(&(class, n)) = spec.unfit(net).first() {
+        return Err(SumoError::Net {
+            path: net.path.clone(),
+            detail: format!(
+                "fewer than two edges admit vClass `{}`, cannot generate trips for the {n} road \
+                 users of that class asked for",
+                class.sumo_name()
+            ),
+        });
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let counts = [
-        spec.connected,
-        spec.buses,
-        spec.trucks,
-        spec.bicycles,
-        spec.pedestrians,
-    ];
+    let counts = spec.counts();
     let mut order: Vec<usize> = counts
         .iter()
         .enumerate()
@@ -175,15 +219,6 @@ pub fn random_trips(
     for (i, &t) in order.iter().enumerate() {
         let ty = GENERATED_TYPES[t];
         let usable: Vec<&EdgeInfo> = net.edges.iter().filter(|e| e.allows(ty.class)).collect();
-        if usable.len() < 2 {
-            return Err(SumoError::Net {
-                path: out.to_path_buf(),
-                detail: format!(
-                    "fewer than two edges admit vClass `{}`, cannot generate its trips",
-                    ty.vclass
-                ),
-            });
-        }
         let edges = waypoints(&usable, spec.duration_s * ty.cruise_mps, &mut rng);
         let depart = i as f64 * spec.depart_interval_s;
         let id = format!("{}{}", &ty.id[5..], serial[t]);
@@ -251,6 +286,7 @@ mod tests {
     fn square() -> NetInfo {
         let edge = |id: &str, x: f32, y: f32| EdgeInfo::for_tests(id, (x, y));
         NetInfo {
+            path: "square.net.xml".into(),
             map: Map::default(),
             net_offset: (0.0, 0.0),
             edges: vec![
@@ -273,10 +309,9 @@ mod tests {
             duration_s: 10.0,
             depart_interval_s: 0.5,
         };
-        let out = Path::new("t.rou.xml");
-        let text = random_trips(&square(), &spec, 42, out).unwrap();
-        assert_eq!(text, random_trips(&square(), &spec, 42, out).unwrap());
-        assert_ne!(text, random_trips(&square(), &spec, 43, out).unwrap());
+        let text = random_trips(&square(), &spec, 42).unwrap();
+        assert_eq!(text, random_trips(&square(), &spec, 42).unwrap());
+        assert_ne!(text, random_trips(&square(), &spec, 43).unwrap());
         assert_eq!(text.matches("type=\"civs_connected\"").count(), 3);
         assert_eq!(text.matches("type=\"civs_bus\"").count(), 1);
         assert_eq!(text.matches("<person ").count(), 1);
@@ -328,10 +363,22 @@ mod tests {
             connected: 1,
             ..TripSpec::default()
         };
-        let err = random_trips(&net, &spec, 1, Path::new("t.rou.xml")).unwrap_err();
+        assert_eq!(spec.unfit(&net), [(TripClass::Passenger, 1)]);
+        let err = random_trips(&net, &spec, 1).unwrap_err();
         assert_eq!(
             err.to_string(),
-            "t.rou.xml: fewer than two edges admit vClass `passenger`, cannot generate its trips"
+            "square.net.xml: fewer than two edges admit vClass `passenger`, cannot generate trips \
+             for the 1 road users of that class asked for"
         );
+        // Without the class, the rest is generated.
+        let mut spec = TripSpec {
+            connected: 0,
+            pedestrians: 2,
+            ..TripSpec::default()
+        };
+        assert_eq!(spec.unfit(&net), [(TripClass::Pedestrian, 2)]);
+        spec.set_count(TripClass::Pedestrian, 0);
+        assert!(spec.unfit(&net).is_empty());
+        assert!(random_trips(&net, &spec, 1).is_ok());
     }
 }
