@@ -59,7 +59,8 @@ fn fake_sumo(dir: &Path, server: &str) -> SumoInstall {
 fn options(dir: &Path, install: SumoInstall) -> SumoOptions {
     // The stand-in reads neither file, but launch checks that they exist.
     let (net, routes) = (dir.join("unused.net.xml"), dir.join("unused.rou.xml"));
-    std::fs::write(&net, "").unwrap();
+    // We read the first edge's id (to subscribe around it).
+    std::fs::write(&net, "<net><edge id=\"e\"/></net>\n").unwrap();
     std::fs::write(&routes, "").unwrap();
     let mut opts = SumoOptions::new(net);
     opts.routes = vec![routes];
@@ -135,7 +136,9 @@ recv()
 version = b"SUMO fake"
 send(status(0) + bytes([19, 0]) + struct.pack(">i", 21) + struct.pack(">i", len(version)) + version)
 recv()
-send(status(0xdb) + bytes([20, 0xeb, 0, 0, 0, 0, 2, 0x74, 0, 0x0E, 0, 0, 0, 0, 0x25, 0, 0x0E, 0, 0, 0, 0]))
+def context(domain, n):
+    return status(0x8a) + bytes([13, 0x9a, 0, 0, 0, 1]) + b"e" + bytes([domain, n, 0, 0, 0, 0])
+send(context(0xa4, 4) + context(0xae, 3))
 for k in range({good}):
     recv()
     send(status(2) + struct.pack(">i", 0))

@@ -12,11 +12,11 @@
 //! **Running ahead.** The simulation never changes SUMO's traffic, so SUMO need not wait for it:
 //! a reader thread steps SUMO, parses its replies and queues the ticks' agents, at most
 //! [`SumoOptions::ahead`] ticks ahead of [`TrafficSource::step`], which takes them from the queue.
-//! The thread sends the subscriptions of a step's newcomers in one message with the next
+//! The thread sends the get commands for a step's newcomers in one message with the next
 //! `simulationStep`, before it (SUMO answers a message's commands in order): one exchange per
-//! step, and the same values as subscribing them in an exchange of their own. With `ahead = 0`
-//! each [`TrafficSource::step`] exchanges with SUMO itself, in lock-step (two exchanges on a step
-//! with newcomers); the agents are the same bit for bit (tested). [`SumoOptions::max_steps`] (a
+//! step, and the same values as asking in an exchange of their own. With `ahead = 0` each
+//! [`TrafficSource::step`] exchanges with SUMO itself, in lock-step (two exchanges on a step with
+//! newcomers); the agents are the same bit for bit (tested). [`SumoOptions::max_steps`] (a
 //! run sets it to its ticks) keeps SUMO from stepping past the end of the run, so outputs SUMO
 //! writes itself (`--fcd-output`) cover the same steps either way.
 //!
@@ -40,7 +40,7 @@ use std::time::{Duration, Instant};
 use super::agents::{kind_of_vclass, AgentTracker, RawState};
 use super::cleanup::{Leftovers, SumoChild};
 use super::install::{find_sumo, SumoInstall};
-use super::net::{read_roads, NetInfo};
+use super::net::{first_edge, read_roads, NetInfo};
 use super::process::{self, StderrTail};
 use super::traci::{self, Command, Connection, Reply, SubscriptionResult, Value};
 use super::trips::{write_random_trips, TripSpec};
@@ -62,6 +62,10 @@ const PERSON_VARS: [u8; 3] = [traci::VAR_POSITION, traci::VAR_ANGLE, traci::VAR_
 const VEHICLE_FIXED: [u8; 3] = [traci::VAR_LENGTH, traci::VAR_WIDTH, traci::VAR_VEHICLECLASS];
 /// Person variables read once, in the step a person departs.
 const PERSON_FIXED: [u8; 2] = [traci::VAR_LENGTH, traci::VAR_WIDTH];
+
+/// The range of the context subscriptions, metres: beyond any network (SUMO networks are shifted
+/// to start near the origin; a country is 10⁶ m across).
+pub const CONTEXT_RANGE_M: f64 = 1e8;
 
 /// Ticks SUMO may run ahead by default ([`SumoOptions::ahead`]).
 pub const DEFAULT_AHEAD: usize = 16;
@@ -139,8 +143,8 @@ impl From<SumoError> for Stop {
     }
 }
 
-/// The road users that departed in a step: `(person, SUMO id)`.
-type Newcomers = Vec<(bool, String)>;
+/// The road users seen for the first time in a step: `(person, their subscribed values)`.
+type Newcomers = Vec<(bool, SubscriptionResult)>;
 
 /// A road user's size and class, read in the step it departs.
 #[derive(Clone, Copy, Debug)]
@@ -168,33 +172,21 @@ impl FixedTable {
     }
 }
 
-/// The command ids (subscription, get) of a road user's domain.
-fn domain(person: bool) -> (u8, u8) {
+/// The get command of a road user's domain, and the variables read once.
+fn domain(person: bool) -> (u8, &'static [u8]) {
     if person {
-        (
-            traci::CMD_SUBSCRIBE_PERSON_VARIABLE,
-            traci::CMD_GET_PERSON_VARIABLE,
-        )
+        (traci::CMD_GET_PERSON_VARIABLE, &PERSON_FIXED)
     } else {
-        (
-            traci::CMD_SUBSCRIBE_VEHICLE_VARIABLE,
-            traci::CMD_GET_VEHICLE_VARIABLE,
-        )
+        (traci::CMD_GET_VEHICLE_VARIABLE, &VEHICLE_FIXED)
     }
 }
 
-/// Per newcomer: its subscription, then a get of each of its fixed variables.
+/// Per newcomer, a get of each of its fixed variables.
 fn newcomer_commands(newcomers: &Newcomers) -> Vec<Command> {
     let mut commands = Vec::new();
-    for (person, id) in newcomers {
-        let (sub, get) = domain(*person);
-        let (vars, fixed): (&[u8], &[u8]) = if *person {
-            (&PERSON_VARS, &PERSON_FIXED)
-        } else {
-            (&VEHICLE_VARS, &VEHICLE_FIXED)
-        };
-        commands.push(Command::subscribe(sub, id, vars));
-        commands.extend(fixed.iter().map(|&v| Command::get(get, v, id)));
+    for (person, sub) in newcomers {
+        let (get, fixed) = domain(*person);
+        commands.extend(fixed.iter().map(|&v| Command::get(get, v, &sub.object)));
     }
     commands
 }
@@ -222,8 +214,9 @@ struct Session {
 }
 
 impl Session {
-    /// `getVersion` (API ≥ 20) and the subscription to departures; returns SUMO's version.
-    fn handshake(&mut self) -> Result<String, SumoError> {
+    /// `getVersion` (API ≥ 20) and the context subscriptions around `edge`; returns SUMO's
+    /// version.
+    fn handshake(&mut self, edge: &str) -> Result<String, SumoError> {
         let reply = self.exchange(
             &[Command::bare(traci::CMD_GETVERSION)],
             traci::CMD_GETVERSION,
@@ -245,18 +238,28 @@ impl Session {
                 ),
             });
         }
-        let sub = Command::subscribe(
-            traci::CMD_SUBSCRIBE_SIM_VARIABLE,
-            "",
-            &[
-                traci::VAR_DEPARTED_VEHICLES_IDS,
-                traci::VAR_DEPARTED_PERSONS_IDS,
-            ],
-        );
-        let reply = self.exchange(&[sub], traci::CMD_SUBSCRIBE_SIM_VARIABLE)?;
-        let mut r = Reply::new(&reply, traci::CMD_SUBSCRIBE_SIM_VARIABLE);
-        r.status(traci::CMD_SUBSCRIBE_SIM_VARIABLE)?;
-        r.subscription()?;
+        let subscriptions = [
+            Command::subscribe_edge_context(
+                edge,
+                traci::CMD_GET_VEHICLE_VARIABLE,
+                CONTEXT_RANGE_M,
+                &VEHICLE_VARS,
+            ),
+            Command::subscribe_edge_context(
+                edge,
+                traci::CMD_GET_PERSON_VARIABLE,
+                CONTEXT_RANGE_M,
+                &PERSON_VARS,
+            ),
+        ];
+        let name = traci::CMD_SUBSCRIBE_EDGE_CONTEXT;
+        let reply = self.exchange(&subscriptions, name)?;
+        let mut r = Reply::new(&reply, name);
+        for _ in &subscriptions {
+            r.status(name)?;
+            r.context_subscription()?;
+        }
+        expect_end(&r)?;
         Ok(version)
     }
 
@@ -389,7 +392,7 @@ impl Session {
     }
 }
 
-/// A simulation-step reply: the road users' states and the step's newcomers.
+/// A simulation-step reply: the states of the road users seen before, and the newcomers.
 fn read_step(
     r: &mut Reply<'_>,
     fixed: &FixedTable,
@@ -399,56 +402,37 @@ fn read_step(
     let mut states = Vec::new();
     let mut newcomers = Vec::new();
     for _ in 0..n {
-        let sub = r.subscription()?;
-        let person = match sub.response.wrapping_sub(traci::RESPONSE_OFFSET) {
-            traci::CMD_SUBSCRIBE_SIM_VARIABLE => {
-                let (mut vehicles, mut persons) = (Vec::new(), Vec::new());
-                for (var, value) in sub.values {
-                    match (var, value) {
-                        (traci::VAR_DEPARTED_VEHICLES_IDS, Value::StrList(ids)) => vehicles = ids,
-                        (traci::VAR_DEPARTED_PERSONS_IDS, Value::StrList(ids)) => persons = ids,
-                        (var, other) => {
-                            return Err(r.malformed(format!(
-                            "simulation variable 0x{var:02x} = {other:?}, expected a string list"
-                        )))
-                        }
-                    }
-                }
-                newcomers.extend(vehicles.into_iter().map(|v| (false, v)));
-                newcomers.extend(persons.into_iter().map(|p| (true, p)));
-                continue;
+        let context = r.context_subscription()?;
+        let person = match context.domain {
+            traci::CMD_GET_VEHICLE_VARIABLE => false,
+            traci::CMD_GET_PERSON_VARIABLE => true,
+            other => {
+                return Err(r.malformed(format!(
+                    "a context subscription of domain 0x{other:02x} (we subscribe 0xa4, 0xae)"
+                )))
             }
-            traci::CMD_SUBSCRIBE_VEHICLE_VARIABLE => false,
-            _ => true,
         };
-        let Some(f) = fixed.of(person, &sub.object) else {
-            return Err(r.malformed(format!(
-                "a subscription result for `{}`, which we never subscribed to",
-                sub.object
-            )));
-        };
-        states.extend(raw_state(&sub, person, f).map_err(|d| r.malformed(d))?);
+        for sub in context.objects {
+            match fixed.of(person, &sub.object) {
+                Some(f) => states.extend(raw_state(&sub, person, f).map_err(|d| r.malformed(d))?),
+                None => newcomers.push((person, sub)),
+            }
+        }
     }
     Ok((states, newcomers))
 }
 
-/// The answers to [`newcomer_commands`]: each newcomer's subscription (with its current
-/// values) and fixed variables, recorded in `fixed`; its state appended to `states`.
+/// The answers to [`newcomer_commands`]: each newcomer's fixed variables, recorded in `fixed`;
+/// its state appended to `states`.
 fn read_first_values(
     r: &mut Reply<'_>,
     newcomers: &Newcomers,
     fixed: &mut FixedTable,
     states: &mut Vec<RawState>,
 ) -> Result<(), SumoError> {
-    for (person, id) in newcomers {
-        let (sub_cmd, get) = domain(*person);
-        r.status(sub_cmd)?;
-        let sub = r.subscription()?;
-        let vars: &[u8] = if *person {
-            &PERSON_FIXED
-        } else {
-            &VEHICLE_FIXED
-        };
+    for (person, sub) in newcomers {
+        let (get, vars) = domain(*person);
+        let id = &sub.object;
         let mut f = Fixed {
             length: f64::NAN,
             width: f64::NAN,
@@ -482,7 +466,7 @@ fn read_first_values(
             &mut fixed.vehicles
         };
         table.insert(id.clone(), f);
-        states.extend(raw_state(&sub, *person, &f).map_err(|d| r.malformed(d))?);
+        states.extend(raw_state(sub, *person, &f).map_err(|d| r.malformed(d))?);
     }
     Ok(())
 }
@@ -618,7 +602,18 @@ impl TraciTraffic {
             ready: VecDeque::new(),
             failed: None,
         };
-        let version = session.handshake()?;
+        let edge = match net {
+            Some(net) => net
+                .edges
+                .first()
+                .map(|e| e.id.clone())
+                .ok_or_else(|| SumoError::Net {
+                    path: opts.net.clone(),
+                    detail: "the network has no normal edge".into(),
+                })?,
+            None => first_edge(&opts.net)?,
+        };
+        let version = session.handshake(&edge)?;
         let source = if opts.ahead == 0 {
             Source::LockStep(Box::new(session))
         } else {

@@ -246,6 +246,31 @@ pub fn read_roads(net: &Path) -> Result<NetInfo, SumoError> {
     })
 }
 
+/// The id of the first normal edge of a network, reading no further than it.
+pub fn first_edge(net: &Path) -> Result<String, SumoError> {
+    let mut file = XmlFile::open(net)?;
+    let mut buf = Vec::new();
+    loop {
+        match file.next_event(&mut buf)? {
+            Event::Start(ref e) | Event::Empty(ref e) if e.name().as_ref() == b"edge" => {
+                let attrs = Attrs::of(e, &file)?;
+                let id = attrs.req("id", &file)?;
+                if attrs.get("function").unwrap_or("normal") == "normal" && !id.starts_with(':') {
+                    return Ok(id.to_string());
+                }
+            }
+            Event::Eof => {
+                return Err(SumoError::Net {
+                    path: net.to_path_buf(),
+                    detail: "the network has no normal edge".into(),
+                })
+            }
+            _ => {}
+        }
+        buf.clear();
+    }
+}
+
 fn read_lane(attrs: &Attrs, file: &XmlFile) -> Result<Lane, SumoError> {
     let id = attrs.req("id", file)?.to_string();
     let shape = attrs.shape("shape", 2, file)?;

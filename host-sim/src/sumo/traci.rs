@@ -31,6 +31,9 @@ pub const CMD_SUBSCRIBE_VEHICLE_VARIABLE: u8 = 0xd4;
 pub const CMD_SUBSCRIBE_SIM_VARIABLE: u8 = 0xdb;
 /// Subscribe to person variables.
 pub const CMD_SUBSCRIBE_PERSON_VARIABLE: u8 = 0xde;
+/// Subscribe to the variables of every object of a domain around an edge (a context
+/// subscription).
+pub const CMD_SUBSCRIBE_EDGE_CONTEXT: u8 = 0x8a;
 /// Get one vehicle variable.
 pub const CMD_GET_VEHICLE_VARIABLE: u8 = 0xa4;
 /// Get one person variable.
@@ -82,6 +85,7 @@ pub fn command_name(id: u8) -> &'static str {
         CMD_SUBSCRIBE_VEHICLE_VARIABLE => "vehicle variable subscription (0xd4)",
         CMD_SUBSCRIBE_SIM_VARIABLE => "simulation variable subscription (0xdb)",
         CMD_SUBSCRIBE_PERSON_VARIABLE => "person variable subscription (0xde)",
+        CMD_SUBSCRIBE_EDGE_CONTEXT => "edge context subscription (0x8a)",
         CMD_GET_VEHICLE_VARIABLE => "get vehicle variable (0xa4)",
         CMD_GET_PERSON_VARIABLE => "get person variable (0xae)",
         _ => "TraCI command",
@@ -120,6 +124,23 @@ impl Command {
         content.push(variable);
         put_string(&mut content, object);
         Command { id: cmd, content }
+    }
+
+    /// Subscribe to `variables` of every object of `domain` (its get command, e.g.
+    /// [`CMD_GET_VEHICLE_VARIABLE`]) within `range_m` of `edge`, for the whole run.
+    pub fn subscribe_edge_context(edge: &str, domain: u8, range_m: f64, variables: &[u8]) -> Self {
+        let mut content = Vec::with_capacity(34 + edge.len() + variables.len());
+        content.extend_from_slice(&ALWAYS.to_be_bytes());
+        content.extend_from_slice(&ALWAYS.to_be_bytes());
+        put_string(&mut content, edge);
+        content.push(domain);
+        content.extend_from_slice(&range_m.to_be_bytes());
+        content.push(variables.len() as u8);
+        content.extend_from_slice(variables);
+        Command {
+            id: CMD_SUBSCRIBE_EDGE_CONTEXT,
+            content,
+        }
     }
 
     /// Subscribe `object` of the domain `cmd` to `variables` for the whole run.
@@ -351,6 +372,15 @@ pub struct SubscriptionResult {
     pub values: Vec<(u8, Value)>,
 }
 
+/// One context-subscription response: every object of the domain in range, with its values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ContextResult {
+    /// The domain's get command (e.g. [`CMD_GET_VEHICLE_VARIABLE`]).
+    pub domain: u8,
+    /// The objects, each as a [`SubscriptionResult`] (response `0x9a`).
+    pub objects: Vec<SubscriptionResult>,
+}
+
 /// A decoded typed value.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Value {
@@ -386,6 +416,16 @@ impl Reply<'_> {
         }
         let object = self.string("subscribed object id")?;
         let n = self.u8("subscribed variable count")?;
+        let values = self.variables(n)?;
+        Ok(SubscriptionResult {
+            response,
+            object,
+            values,
+        })
+    }
+
+    /// `n` times `[var id][status][typed value]`.
+    fn variables(&mut self, n: u8) -> Result<Vec<(u8, Value)>, SumoError> {
         let mut values = Vec::with_capacity(usize::from(n));
         for _ in 0..n {
             let var = self.u8("variable id")?;
@@ -397,11 +437,49 @@ impl Reply<'_> {
             };
             values.push((var, value));
         }
-        Ok(SubscriptionResult {
-            response,
-            object,
-            values,
-        })
+        Ok(values)
+    }
+
+    /// One edge-context subscription response: `[len][0x9a][edge][domain][n vars][n objects]`,
+    /// then per object its id and `n vars` variables.
+    pub fn context_subscription(&mut self) -> Result<ContextResult, SumoError> {
+        self.command_length()?;
+        let at = self.pos;
+        let response = self.u8("subscription response id")?;
+        if response != CMD_SUBSCRIBE_EDGE_CONTEXT.wrapping_add(RESPONSE_OFFSET) {
+            return Err(SumoError::Malformed {
+                command: command_name(self.command).to_string(),
+                offset: at,
+                detail: format!(
+                    "unexpected subscription response 0x{response:02x} (we subscribe 0x8a only)"
+                ),
+            });
+        }
+        self.string("context object id")?;
+        let domain = self.u8("context domain")?;
+        let n = self.u8("context variable count")?;
+        let count = self.i32("context object count")?;
+        // Each object takes at least its id's 4 bytes: a count beyond that is corrupt.
+        let count = usize::try_from(count)
+            .ok()
+            .filter(|&c| c <= self.remaining() / 4)
+            .ok_or_else(|| {
+                self.malformed(format!(
+                    "{count} objects claimed in {} bytes",
+                    self.remaining()
+                ))
+            })?;
+        let mut objects = Vec::with_capacity(count);
+        for _ in 0..count {
+            let object = self.string("context object")?;
+            let values = self.variables(n)?;
+            objects.push(SubscriptionResult {
+                response,
+                object,
+                values,
+            });
+        }
+        Ok(ContextResult { domain, objects })
     }
 
     /// A typed value of variable `var` (for its error message).
