@@ -165,7 +165,8 @@ pub(crate) fn connect(
                         source,
                     });
                 }
-                std::thread::sleep(Duration::from_millis(50));
+                // SUMO accepts as soon as it has loaded: a short retry loses little of its start.
+                std::thread::sleep(Duration::from_millis(10));
             }
         }
     }
