@@ -3,11 +3,15 @@
 //! [`TraciTraffic::launch`] starts
 //! `sumo -n NET -r ROUTES --remote-port P --step-length 0.1 --seed S --no-step-log true
 //! --quit-on-end true` on a free loopback port (found by binding port 0), connects with retries,
-//! checks the API version, and subscribes to the departed vehicle and person ids. Each SUMO step
-//! subscribes whoever departed in it (a subscription answers with the current values at once), so
-//! the agents of step *k* are exactly the road users SUMO has in its *k*-th step — the same set
-//! its FCD output writes for time `(k − 1) · step`. Vehicles report position, angle, speed,
-//! acceleration, type, length, width and vClass; persons the same without acceleration and vClass.
+//! checks the API version, and subscribes to every vehicle's and every person's variables with two
+//! context subscriptions around one edge, their range beyond any network ([`CONTEXT_RANGE_M`]):
+//! each step's reply holds every road user on the road, so the agents of step *k* are exactly the
+//! road users SUMO has in its *k*-th step — the same set its FCD output writes for time
+//! `(k − 1) · step`. Vehicles report position, angle, speed and acceleration every step, persons
+//! position, angle and speed; length, width and (vehicles) vClass are read once, with get
+//! commands, in the step a road user first appears. One subscription per road user, made as it
+//! departs, gives the same road users and values step by step (checked with parking, stops,
+//! riding persons and teleports) but costs SUMO about twice as much CPU per road user.
 //!
 //! **Running ahead.** The simulation never changes SUMO's traffic, so SUMO need not wait for it:
 //! a reader thread steps SUMO, parses its replies and queues the ticks' agents, at most
@@ -56,11 +60,10 @@ const VEHICLE_VARS: [u8; 4] = [
 ];
 /// Person variables subscribed to.
 const PERSON_VARS: [u8; 3] = [traci::VAR_POSITION, traci::VAR_ANGLE, traci::VAR_SPEED];
-/// Vehicle variables read once, in the step a vehicle departs: its size and class do not change
-/// (only a TraCI client changing its type could change them, and civs changes nothing). Half the
-/// variables per step, and no strings: SUMO's cost of a subscription is per variable.
+/// Vehicle variables read once, in the step a vehicle first appears: its size and class do not
+/// change (only a TraCI client changing its type could change them, and civs changes nothing).
 const VEHICLE_FIXED: [u8; 3] = [traci::VAR_LENGTH, traci::VAR_WIDTH, traci::VAR_VEHICLECLASS];
-/// Person variables read once, in the step a person departs.
+/// Person variables read once, in the step a person first appears.
 const PERSON_FIXED: [u8; 2] = [traci::VAR_LENGTH, traci::VAR_WIDTH];
 
 /// The range of the context subscriptions, metres: beyond any network (SUMO networks are shifted
@@ -146,7 +149,7 @@ impl From<SumoError> for Stop {
 /// The road users seen for the first time in a step: `(person, their subscribed values)`.
 type Newcomers = Vec<(bool, SubscriptionResult)>;
 
-/// A road user's size and class, read in the step it departs.
+/// A road user's size and class, read in the step it first appears.
 #[derive(Clone, Copy, Debug)]
 struct Fixed {
     length: f64,
@@ -686,7 +689,7 @@ impl TraciTraffic {
 }
 
 /// The raw state in one vehicle or person subscription result, with the size and class read at
-/// its departure; `None` while the road user is off the road (teleporting, parked off-lane, or
+/// its first appearance; `None` while the road user is off the road (teleporting, parked off-lane, or
 /// riding inside a vehicle): SUMO then reports [`traci::INVALID_DOUBLE`] as its position, and its
 /// FCD output omits it too.
 fn raw_state(
