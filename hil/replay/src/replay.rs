@@ -10,8 +10,9 @@
 use core::fmt::Write;
 
 use civs_firmware::config::MAX_RECEIVED_BSMS;
+use civs_firmware::obu::{Inbox, InboxEvent};
 use civs_firmware::policy::{assemble_cpm, decide, Action, Decision, TickInputs};
-use civs_firmware::wire::{self, Fault, FrameError, Inbox, InboxEvent};
+use civs_firmware::wire::{self, Fault, FrameError};
 
 use crate::record::{Cost, Record, Verdict};
 use crate::Meter;
@@ -44,6 +45,13 @@ pub enum ReplayError {
     },
     /// The script ended with a tick still open (no `EndOfTick` after its last frames).
     UnfinishedTick,
+    /// The tracker refused the sensor frame at `offset`.
+    Tracker {
+        /// Where the frame starts.
+        offset: usize,
+        /// The tracker's reason.
+        error: civs_firmware::tracker::TrackerError,
+    },
     /// Writing a record failed.
     Output,
 }
@@ -51,15 +59,21 @@ pub enum ReplayError {
 impl core::fmt::Display for ReplayError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            ReplayError::Frame { offset, error } => write!(f, "frame at byte {offset}: {error:?}"),
+            ReplayError::Frame { offset, error } => write!(f, "frame at byte {offset}: {error}"),
             ReplayError::Fault { offset, fault } => {
                 write!(f, "frame at byte {offset}: OBU fault {fault:?}")
             }
             ReplayError::UnfinishedTick => write!(f, "the script ends inside a tick"),
+            ReplayError::Tracker { offset, error } => {
+                write!(f, "frame at byte {offset}: {error}")
+            }
             ReplayError::Output => write!(f, "writing a record failed"),
         }
     }
 }
+
+// The frame error is part of the message (the image prints only the top error).
+impl core::error::Error for ReplayError {}
 
 /// Totals of a replay.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -132,7 +146,7 @@ pub fn run(
             wire::decode(rest).map_err(|error| ReplayError::Frame { offset, error })?;
         match inbox.accept(message) {
             InboxEvent::Stored => open = true,
-            InboxEvent::Reset | InboxEvent::Ping { .. } => {}
+            InboxEvent::Reset | InboxEvent::Ping { .. } | InboxEvent::GetCounters => {}
             InboxEvent::Fault(fault) => return Err(ReplayError::Fault { offset, fault }),
             InboxEvent::TickReady { .. } => {
                 if let Some(fault) = inbox.faults().next() {

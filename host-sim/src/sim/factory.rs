@@ -28,7 +28,13 @@ pub enum ProtocolFactory<'a> {
     Novelty(NoveltyConfig),
     /// Training: every vehicle's action comes from the learner ([`super::Simulation::step_with`]).
     Learner(ObuConfig),
+    /// Built by a closure, called once per new vehicle in vehicle order (`civs hil`'s remote
+    /// OBUs).
+    Custom(CustomFactory<'a>),
 }
+
+/// A closure that builds one vehicle's protocol.
+pub type CustomFactory<'a> = std::sync::Arc<dyn Fn() -> Box<dyn Protocol + 'a> + Send + Sync + 'a>;
 
 impl<'a> ProtocolFactory<'a> {
     /// The factory for `kind`; `model` is needed for [`ProtocolKind::Drl`] only.
@@ -42,7 +48,10 @@ impl<'a> ProtocolFactory<'a> {
             ProtocolKind::Periodic => ProtocolFactory::Periodic,
             ProtocolKind::Etsi | ProtocolKind::EtsiLookahead => {
                 let lookahead = kind == ProtocolKind::EtsiLookahead;
-                ProtocolFactory::Etsi(Box::new(Etsi::new(config.etsi, lookahead)?))
+                ProtocolFactory::Etsi(Box::new(Etsi::new(config.etsi, lookahead, config.seed)?))
+            }
+            ProtocolKind::EtsiDcc => {
+                ProtocolFactory::Etsi(Box::new(Etsi::with_dcc(config.etsi, config.seed, obu)?))
             }
             ProtocolKind::Drl => {
                 ProtocolFactory::Drl(obu, Box::new(model.ok_or(ProtocolError::MissingModel)?))
@@ -62,6 +71,7 @@ impl<'a> ProtocolFactory<'a> {
             ProtocolFactory::Periodic => Box::new(Periodic::new()),
             ProtocolFactory::Etsi(fresh) => Box::new(fresh.as_ref().clone()),
             ProtocolFactory::Drl(obu, model) => Box::new(Drl::new(*obu, **model)),
+            ProtocolFactory::Custom(make) => make(),
         };
         Brain::Protocol(protocol)
     }
