@@ -172,11 +172,13 @@ fn cpm_knowledge_lasts_the_window_and_ages() {
     let agents = world();
     let mut m = Metrics::new(MetricsConfig::default());
     busy_tick(&mut m, &agents);
-    // Ticks 1–9: A still knows C from the CPM received at tick 0 (t − 0 < W = 10) → 1 of 5.
+    // Ticks 1–9: A still knows C from the CPM received at tick 0 (t − 0 < W = 10), which the
+    // tracked reading counts (1 of 5); the per-tick reading (the row's) counts only what is
+    // detected or delivered at t: nothing.
     for t in 1..10 {
         assert_eq!(
             quiet_tick(&mut m, &agents, t).detection_ratio,
-            Some(0.2),
+            Some(0.0),
             "tick {t}"
         );
     }
@@ -189,11 +191,13 @@ fn cpm_knowledge_lasts_the_window_and_ages() {
     assert_eq!(s.aoi.mean_ms, Some(450.0));
     assert_eq!(s.aoi.p50_ms, Some(400.0));
     assert_eq!(s.aoi.p95_ms, Some(900.0));
-    // Over 11 ticks: known (3 + 9 × 1 + 0) / truth (11 × 5) = 12 / 55.
+    // Over 11 ticks, tracked: known (3 + 9 × 1 + 0) / truth (11 × 5) = 12 / 55; per tick, only
+    // the busy tick's 3 of 5: 3 / 55.
     assert_eq!(
-        s.detection_ratio,
+        s.detection_ratio_tracked,
         Some((12.0f64 / 55.0 * 1e6).round() / 1e6)
     );
+    assert_eq!(s.detection_ratio, Some((3.0f64 / 55.0 * 1e6).round() / 1e6));
     // Channel load: mean of 0.25 and ten zeros.
     assert_eq!(s.channel_load, Some(0.022727));
 }

@@ -50,6 +50,33 @@ fn quick_training_writes_checkpoints_a_curve_and_a_model_the_firmware_and_tract_
         "gradient steps were taken"
     );
 
+    // The shipped blob is a function of the weights and the calibration states written beside it
+    // (what `civs-model quantize` does): requantised, the same bytes.
+    let weights = std::fs::read(out.path().join("weights.bin")).expect("weights");
+    let model = civs_model::FloatModel::from_weights_bytes(&weights).expect("weights file");
+    let raw = std::fs::read(out.path().join("calibration.states")).expect("states");
+    assert_eq!(raw.len() % 160, 0);
+    let states: Vec<[f32; civs_firmware::config::INPUT_LEN]> = raw
+        .chunks_exact(160)
+        .map(|c| {
+            let mut s = [0u8; 160];
+            s.copy_from_slice(c);
+            let mut t = [0.0f32; civs_firmware::config::INPUT_LEN];
+            civs_firmware::window::StateWindow::from_compact(&s)
+                .expect("the firmware's encoding")
+                .write_input(&mut t);
+            t
+        })
+        .collect();
+    let blob = civs_model::quantize(&model, &states)
+        .expect("quantise")
+        .to_blob(true)
+        .expect("blob");
+    assert_eq!(
+        blob,
+        std::fs::read(out.path().join("model.blob")).expect("model.blob")
+    );
+
     // Resuming a finished run trains nothing more and keeps its results.
     let status = civs()
         .args(["train", "--quick", "--quiet", "--resume", "--config"])

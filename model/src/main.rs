@@ -2,6 +2,7 @@
 //!
 //! - `civs-model random-blob --seed N --out PATH [--no-float]`: a blob from seeded RANDOM
 //!   weights, for tests and bring-up only;
+//! - `civs-model quantize --weights W --states S --out PATH`: trained weights into the int8 blob;
 //! - `civs-model inspect PATH`: print a blob's header and validate it (exit code 1 if invalid).
 
 use std::fmt::Write as _;
@@ -43,6 +44,23 @@ enum Command {
         #[arg(long, default_value_t = 256)]
         calibration_states: usize,
     },
+    /// Quantise trained float weights (`weights.bin` of `civs train`) into the firmware's int8
+    /// blob, calibrated on recorded states (`calibration.states`: 160-byte compact states, as
+    /// `civs train` writes them).
+    Quantize {
+        /// The float weights.
+        #[arg(long)]
+        weights: PathBuf,
+        /// The calibration states.
+        #[arg(long)]
+        states: PathBuf,
+        /// Where to write the blob.
+        #[arg(long)]
+        out: PathBuf,
+        /// Leave out the f32 section.
+        #[arg(long)]
+        no_float: bool,
+    },
     /// Print a model blob's header and validate it; exit code 1 with the loader's error if it is
     /// not a valid blob for this firmware.
     Inspect {
@@ -67,6 +85,47 @@ fn random_blob(seed: u64, out: &PathBuf, no_float: bool, states: usize) -> anyho
         if no_float { "int8 only" } else { "int8 + f32" },
     )?;
     print_out(&text)
+}
+
+fn quantize_weights(
+    weights: &PathBuf,
+    states: &PathBuf,
+    out: &PathBuf,
+    no_float: bool,
+) -> anyhow::Result<()> {
+    use civs_firmware::window::{CompactState, StateWindow, COMPACT_LEN};
+    let bytes = std::fs::read(weights).with_context(|| format!("reading {}", weights.display()))?;
+    let model = civs_model::FloatModel::from_weights_bytes(&bytes)
+        .with_context(|| format!("{} is no weights file", weights.display()))?;
+    let raw = std::fs::read(states).with_context(|| format!("reading {}", states.display()))?;
+    anyhow::ensure!(
+        !raw.is_empty() && raw.len() % COMPACT_LEN == 0,
+        "{}: {} bytes is not a whole number of {COMPACT_LEN}-byte compact states",
+        states.display(),
+        raw.len()
+    );
+    let mut tensors = Vec::with_capacity(raw.len() / COMPACT_LEN);
+    for (i, chunk) in raw.chunks_exact(COMPACT_LEN).enumerate() {
+        let mut state: CompactState = [0; COMPACT_LEN];
+        state.copy_from_slice(chunk);
+        let window = StateWindow::from_compact(&state)
+            .map_err(|e| anyhow::anyhow!("{} state {i}: {e}", states.display()))?;
+        let mut t = [0.0f32; civs_firmware::config::INPUT_LEN];
+        window.write_input(&mut t);
+        tensors.push(t);
+    }
+    let blob = civs_model::quantize(&model, &tensors)
+        .context("quantising")?
+        .to_blob(!no_float)
+        .context("writing the blob")?;
+    std::fs::write(out, &blob).with_context(|| format!("writing {}", out.display()))?;
+    print_out(&format!(
+        "wrote {} ({} bytes) from {} calibrated on {} states\n",
+        out.display(),
+        blob.len(),
+        weights.display(),
+        tensors.len()
+    ))
 }
 
 fn inspect(path: &PathBuf) -> anyhow::Result<ExitCode> {
@@ -156,6 +215,15 @@ fn main() -> anyhow::Result<ExitCode> {
             calibration_states,
         } => {
             random_blob(*seed, out, *no_float, *calibration_states)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Quantize {
+            weights,
+            states,
+            out,
+            no_float,
+        } => {
+            quantize_weights(weights, states, out, *no_float)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Inspect { path } => inspect(path),

@@ -59,8 +59,8 @@ pub fn run(root: &Path) -> Result<()> {
     let assets_dir = target_dir.join("assets");
     let assets = assets::generate(&assets_dir)?;
     println!(
-        "xtask qemu: random blob (seed {}, {} B, with f32 section), script of {} ticks ({} B)",
-        assets::BLOB_SEED,
+        "xtask qemu: {} ({} B, with f32 section), script of {} ticks ({} B)",
+        assets.origin,
         assets.blob.len(),
         scene::TICKS,
         assets.script.len()

@@ -22,6 +22,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use civs_firmware::config::INPUT_LEN;
+use civs_firmware::window::{CompactState, COMPACT_LEN};
 use serde::{Deserialize, Serialize};
 
 pub use agent::{DqnAgent, Stats};
@@ -120,7 +121,7 @@ pub fn train(
     std::fs::create_dir_all(out.join("checkpoints"))
         .with_context(|| format!("cannot create {}", out.display()))?;
     let latest = out.join("checkpoints").join("latest");
-    let (mut progress, start_model, mut curve) = if resume {
+    let (mut progress, start_model, mut curve, saved_states) = if resume {
         let state = std::fs::read_to_string(latest.join("state.json")).with_context(|| {
             format!(
                 "no checkpoint to resume in {} (train without --resume first)",
@@ -134,9 +135,19 @@ pub fn train(
         let model = FloatModel::from_weights_bytes(&bytes)
             .with_context(|| format!("{}/weights.bin", latest.display()))?;
         let curve = read_curve(out)?;
-        (progress, model, curve)
+        // The replay buffer is not kept: the calibration states of the checkpoint stand in.
+        let saved = std::fs::read(latest.join("calibration.states")).unwrap_or_default();
+        let states: Vec<CompactState> = saved
+            .chunks_exact(COMPACT_LEN)
+            .map(|c| {
+                let mut s = [0u8; COMPACT_LEN];
+                s.copy_from_slice(c);
+                s
+            })
+            .collect();
+        (progress, model, curve, states)
     } else {
-        (Progress::default(), initial.clone(), Vec::new())
+        (Progress::default(), initial.clone(), Vec::new(), Vec::new())
     };
     let resumed = Stats {
         steps: progress.steps,
@@ -186,28 +197,43 @@ pub fn train(
             checkpoint(env, &agent, plan, out, &progress, &mut curve, on_event)?;
             progress.checkpoints += 1;
             save_latest(&latest, &agent.float_model(), &progress)?;
+            let states = compact_calibration(&agent, &saved_states, plan.calibration_states);
+            write_atomic(&latest.join("calibration.states"), &states.concat())?;
         }
     }
     let model = agent.float_model();
     write_atomic(&out.join("weights.bin"), &model.to_weights_bytes())?;
-    let states = calibration(&agent, plan.calibration_states)?;
+    let compact = compact_calibration(&agent, &saved_states, plan.calibration_states);
+    let states = expand_all(&compact)?;
     let blob = crate::quantize(&model, &states)?.to_blob(true)?;
     write_atomic(&out.join("model.blob"), &blob)?;
     export::export_onnx(&agent.network(), &out.join("model.onnx"))?;
-    write_atomic(
-        &out.join("calibration.states"),
-        &states_bytes(&agent, plan.calibration_states),
-    )?;
+    write_atomic(&out.join("calibration.states"), &compact.concat())?;
     Ok(progress)
 }
 
-/// The calibration states: spread over the replay buffer, expanded by the firmware.
-fn calibration(agent: &DqnAgent, count: usize) -> anyhow::Result<Vec<[f32; INPUT_LEN]>> {
-    let compact = agent.replay().spread_states(count);
+/// The calibration states, compact: spread over the replay buffer, or (after a resume, with the
+/// buffer still empty) those of the last checkpoint.
+fn compact_calibration(
+    agent: &DqnAgent,
+    saved: &[CompactState],
+    count: usize,
+) -> Vec<CompactState> {
+    let fresh = agent.replay().spread_states(count);
+    if fresh.is_empty() {
+        saved.to_vec()
+    } else {
+        fresh
+    }
+}
+
+/// Compact states expanded by the firmware; random valid states when there are none (the
+/// untrained checkpoint 0, before any transition).
+fn expand_all(compact: &[CompactState]) -> anyhow::Result<Vec<[f32; INPUT_LEN]>> {
     if compact.is_empty() {
         use rand::SeedableRng;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5EED);
-        return Ok(crate::state::random_states(&mut rng, count.max(1)));
+        return Ok(crate::state::random_states(&mut rng, 64));
     }
     compact
         .iter()
@@ -217,11 +243,6 @@ fn calibration(agent: &DqnAgent, count: usize) -> anyhow::Result<Vec<[f32; INPUT
             Ok(t)
         })
         .collect()
-}
-
-/// The compact calibration states, concatenated (160 bytes each).
-fn states_bytes(agent: &DqnAgent, count: usize) -> Vec<u8> {
-    agent.replay().spread_states(count).concat()
 }
 
 /// Quantise the online network, write its blob, evaluate it on the held-out episodes.
@@ -237,7 +258,7 @@ fn checkpoint(
     let index = progress.checkpoints;
     let dir = out.join("checkpoints").join(format!("{index:03}"));
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let states = calibration(agent, plan.calibration_states)?;
+    let states = expand_all(&agent.replay().spread_states(plan.calibration_states))?;
     let blob = crate::quantize(&agent.float_model(), &states)?.to_blob(false)?;
     write_atomic(&dir.join("model.blob"), &blob)?;
     write_atomic(
