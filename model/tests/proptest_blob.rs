@@ -1,10 +1,11 @@
 //! Arbitrary bytes, and arbitrary mutations of a valid blob, into `Plan::from_blob` never panic;
-//! whatever loads also runs both forward passes without panicking.
+//! whatever loads also runs both forward passes without panicking, and every int8 kernel gives
+//! the reference kernel's bits on it.
 
 use std::sync::OnceLock;
 
 use civs_firmware::qnet::format::{self, HEADER_LEN};
-use civs_firmware::qnet::{Arena, Plan};
+use civs_firmware::qnet::{Arena, Int8Kernel, Plan};
 use civs_model::blob::seal_crc;
 use civs_model::state::random_state;
 use proptest::prelude::*;
@@ -39,7 +40,11 @@ fn exercise(bytes: &[u8]) -> bool {
     };
     let state = random_state(&mut ChaCha8Rng::seed_from_u64(1));
     let mut arena = Arena::new();
-    let _ = plan.forward_i8(&state, &mut arena);
+    let reference = plan.forward_i8_with(Int8Kernel::Reference, &state, &mut arena);
+    for kernel in [Int8Kernel::PackedPairs, Int8Kernel::Blocks] {
+        let fast = plan.forward_i8_with(kernel, &state, &mut arena);
+        assert_eq!(fast.raw, reference.raw, "{kernel:?}");
+    }
     let _ = plan.forward_f32(&state, &mut arena);
     true
 }

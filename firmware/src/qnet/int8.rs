@@ -1,4 +1,6 @@
-//! The int8 kernels: convolution and dense layers on int8 activations with int32 accumulators.
+//! The reference int8 kernels: convolution and dense layers on int8 activations with int32
+//! accumulators, one plain dot product per output. [`super::int8_m4`] and [`super::int8_wide`]
+//! compute the same integers faster; these stay as the oracle they are tested against.
 //!
 //! One output value is `acc = bias + Σ w · (x − z_in)` over the taps inside the input (padded taps
 //! stand for the input zero point, so the im2col patch holds 0 there and they add nothing), then
@@ -21,10 +23,10 @@ pub(crate) struct Int8Layer<'a> {
 
 /// One output channel's integer parameters.
 #[derive(Clone, Copy, Debug)]
-struct Requant {
-    bias: i32,
-    multiplier: i32,
-    shift: u32,
+pub(crate) struct Requant {
+    pub bias: i32,
+    pub multiplier: i32,
+    pub shift: u32,
 }
 
 pub(crate) fn le_i32(bytes: &[u8]) -> i32 {
@@ -36,7 +38,7 @@ pub(crate) fn le_f32(bytes: &[u8]) -> f32 {
 }
 
 impl<'a> Int8Layer<'a> {
-    fn requant(&self) -> impl Iterator<Item = Requant> + 'a {
+    pub(crate) fn requant(&self) -> impl Iterator<Item = Requant> + 'a {
         let bias = self.bias.chunks_exact(4).map(le_i32);
         let multiplier = self.multiplier.chunks_exact(4).map(le_i32);
         let shift = self.shift.chunks_exact(4).map(le_i32);
@@ -93,7 +95,7 @@ pub(crate) fn conv(
 }
 
 /// Fill the first `shape.in_channels` values of `scratch` with `x − z_in` and return them.
-fn centre<'s>(shape: &LayerShape, zero_in: i32, input: &[i8], scratch: &'s mut [i16]) -> &'s [i16] {
+pub(crate) fn centre<'s>(shape: &LayerShape, zero_in: i32, input: &[i8], scratch: &'s mut [i16]) -> &'s [i16] {
     let z = zero_in.clamp(-128, 127) as i16;
     let centred = scratch.get_mut(..shape.in_channels).unwrap_or_default();
     for (p, &x) in centred.iter_mut().zip(input) {

@@ -18,6 +18,8 @@ mod error;
 mod float;
 pub mod format;
 mod int8;
+mod int8_m4;
+mod int8_wide;
 mod loader;
 mod patch;
 pub mod requant;
@@ -87,16 +89,42 @@ pub struct Arena {
     i8_a: [i8; I8_A_LEN],
     i8_b: [i8; I8_B_LEN],
     patch_i16: [i16; MAX_TAPS],
+    packed: [i32; MAX_TAPS],
     f32_a: [f32; F32_A_LEN],
     f32_b: [f32; F32_B_LEN],
     patch_f32: [f32; MAX_TAPS],
 }
 
-/// Size of an [`Arena`] in bytes (15 124: int8 2100 + 1120, i16 patch 1792, f32 4480 + 2048,
-/// f32 patch 3584).
+/// Size of an [`Arena`] in bytes (18 708: int8 2100 + 1120, i16 patch 1792, packed patch pair
+/// 3584 for [`Int8Kernel::PackedPairs`], f32 4480 + 2048, f32 patch 3584).
 pub const ARENA_BYTES: usize = core::mem::size_of::<Arena>();
 
-const _: () = assert!(ARENA_BYTES == 15_124);
+const _: () = assert!(ARENA_BYTES == 18_708);
+
+/// Which kernels compute the int8 forward pass. All give the same bits (integer sums are exact
+/// in any order; `model/tests/forward_paths.rs` and the proptests check it); they differ in speed
+/// per target.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Int8Kernel {
+    /// One plain dot product per output: the oracle the others are tested against.
+    Reference,
+    /// Two MACs per 64-bit multiply-accumulate (`SMLAL`) on packed operands: the Cortex-M4F's
+    /// kernels (`int8_m4.rs`).
+    PackedPairs,
+    /// Fixed-length 32-tap dot products that vectorise, all-zero blocks skipped: the host's
+    /// kernels (`int8_wide.rs`).
+    Blocks,
+}
+
+impl Int8Kernel {
+    /// The kernels [`Plan::forward_i8`] uses on this target: [`Int8Kernel::PackedPairs`] on
+    /// 32-bit Arm (Cortex-M), [`Int8Kernel::Blocks`] elsewhere.
+    pub const NATIVE: Int8Kernel = if cfg!(target_arch = "arm") {
+        Int8Kernel::PackedPairs
+    } else {
+        Int8Kernel::Blocks
+    };
+}
 
 impl Arena {
     /// A zeroed arena.
@@ -105,6 +133,7 @@ impl Arena {
             i8_a: [0; I8_A_LEN],
             i8_b: [0; I8_B_LEN],
             patch_i16: [0; MAX_TAPS],
+            packed: [0; MAX_TAPS],
             f32_a: [0.0; F32_A_LEN],
             f32_b: [0.0; F32_B_LEN],
             patch_f32: [0.0; MAX_TAPS],
@@ -197,14 +226,26 @@ impl<'a> Plan<'a> {
     }
 
     /// The int8 forward pass: quantise the input, three convolutions and fc1 on int8
-    /// activations, fc2's int32 accumulators dequantised into `q`.
+    /// activations, fc2's int32 accumulators dequantised into `q`. Runs the target's fastest
+    /// kernels ([`Int8Kernel::NATIVE`]).
     pub fn forward_i8(&self, input: &[f32; INPUT_LEN], arena: &mut Arena) -> QValuesI8 {
+        self.forward_i8_with(Int8Kernel::NATIVE, input, arena)
+    }
+
+    /// The int8 forward pass with the chosen kernels; every choice gives the same bits.
+    pub fn forward_i8_with(
+        &self,
+        kernel: Int8Kernel,
+        input: &[f32; INPUT_LEN],
+        arena: &mut Arena,
+    ) -> QValuesI8 {
         let [a0, a1, a2, a3, a4] = self.header.activations;
         let [l1, l2, l3, l4, l5] = &self.int8;
         let Arena {
             i8_a,
             i8_b,
             patch_i16,
+            packed,
             ..
         } = arena;
 
@@ -218,48 +259,72 @@ impl<'a> Plan<'a> {
             a3.zero_point,
             a4.zero_point,
         );
+        let conv = |shape: &arch::LayerShape,
+                    layer: &Int8Layer<'_>,
+                    (zero_in, zero_out): (i32, i32),
+                    input: &[i8],
+                    patch: &mut [i16],
+                    packed: &mut [i32],
+                    output: &mut [i8]| match kernel {
+            Int8Kernel::Reference => {
+                int8::conv(shape, layer, zero_in, zero_out, input, patch, output)
+            }
+            Int8Kernel::PackedPairs => int8_m4::conv(
+                shape, layer, zero_in, zero_out, input, patch, packed, output,
+            ),
+            Int8Kernel::Blocks => {
+                int8_wide::conv(shape, layer, zero_in, zero_out, input, patch, output)
+            }
+        };
         let b1 = prefix_mut(i8_b, CONV1.output_len());
-        int8::conv(
+        conv(
             &CONV1,
             l1,
-            z0,
-            z1,
+            (z0, z1),
             prefix(i8_a, CONV1.input_len()),
             patch_i16,
+            packed,
             b1,
         );
         let a2_out = prefix_mut(i8_a, CONV2.output_len());
-        int8::conv(
+        conv(
             &CONV2,
             l2,
-            z1,
-            z2,
+            (z1, z2),
             prefix(i8_b, CONV2.input_len()),
             patch_i16,
+            packed,
             a2_out,
         );
         let b3 = prefix_mut(i8_b, CONV3.output_len());
-        int8::conv(
+        conv(
             &CONV3,
             l3,
-            z2,
-            z3,
+            (z2, z3),
             prefix(i8_a, CONV3.input_len()),
             patch_i16,
+            packed,
             b3,
         );
         let a4_out = prefix_mut(i8_a, FC1.output_len());
-        int8::dense(
-            &FC1,
-            l4,
-            z3,
-            z4,
-            prefix(i8_b, FC1.input_len()),
-            patch_i16,
-            a4_out,
-        );
-        let raw: [i32; ACTIONS] =
-            int8::dense_accumulators(&FC2, l5, z4, prefix(i8_a, FC2.input_len()), patch_i16);
+        let fc1_in = prefix(i8_b, FC1.input_len());
+        match kernel {
+            Int8Kernel::Reference => int8::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out),
+            Int8Kernel::PackedPairs => {
+                int8_m4::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out)
+            }
+            Int8Kernel::Blocks => int8_wide::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out),
+        }
+        let fc2_in = prefix(i8_a, FC2.input_len());
+        let raw: [i32; ACTIONS] = match kernel {
+            Int8Kernel::Reference => {
+                int8::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16)
+            }
+            Int8Kernel::PackedPairs => {
+                int8_m4::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16)
+            }
+            Int8Kernel::Blocks => int8_wide::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16),
+        };
 
         let q = core::array::from_fn(|a| {
             let value = raw.get(a).copied().unwrap_or_default() as f32;

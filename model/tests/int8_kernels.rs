@@ -1,0 +1,82 @@
+//! Every int8 kernel ([`Int8Kernel`]) gives the reference kernel's bits: on random states, on
+//! sparse states like the simulator's (mostly empty planes, missing history rows), and on a blob
+//! whose weights and activations sit at the bounds the packed kernel's split relies on.
+
+use civs_firmware::config::{CELLS, INPUT_LEN, WINDOW};
+use civs_firmware::qnet::format;
+use civs_firmware::qnet::{Arena, Int8Kernel, Plan};
+use civs_model::blob::seal_crc;
+use civs_model::state::{input_index, random_states};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const FAST: [Int8Kernel; 2] = [Int8Kernel::PackedPairs, Int8Kernel::Blocks];
+
+fn assert_kernels_agree(plan: &Plan<'_>, states: &[[f32; INPUT_LEN]]) {
+    let mut arena = Arena::new();
+    for (i, state) in states.iter().enumerate() {
+        let reference = plan.forward_i8_with(Int8Kernel::Reference, state, &mut arena);
+        for kernel in FAST {
+            let fast = plan.forward_i8_with(kernel, state, &mut arena);
+            assert_eq!(fast, reference, "state {i}, {kernel:?}");
+        }
+        assert_eq!(plan.forward_i8(state, &mut arena), reference, "state {i}");
+    }
+}
+
+/// A state as the simulator builds them: most cells Empty (plane 0), a few of `categories`
+/// other planes, the first `missing` ticks all zero, one load level.
+fn sparse_state(rng: &mut ChaCha8Rng, categories: usize, missing: usize) -> [f32; INPUT_LEN] {
+    let mut state = [0.0f32; INPUT_LEN];
+    let load = f32::from(rng.gen_range(0u8..=4)) / 4.0;
+    for tick in missing..WINDOW {
+        for cell in 0..CELLS {
+            let category = if rng.gen_bool(0.8) {
+                0
+            } else {
+                rng.gen_range(1..=categories)
+            };
+            state[input_index(category, tick, cell)] = 1.0;
+            state[input_index(13, tick, cell)] = load;
+        }
+    }
+    state
+}
+
+#[test]
+fn kernels_agree_on_random_and_sparse_states() {
+    let blob = civs_model::random_blob(61, 32, false).unwrap();
+    let plan = Plan::from_blob(&blob).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(62);
+    let mut states = random_states(&mut rng, 8);
+    for (categories, missing) in [(1, 0), (3, 0), (3, 4), (12, 9), (2, 10)] {
+        states.push(sparse_state(&mut rng, categories, missing));
+    }
+    // All zeros (every window row missing) and all ones: every block zero, or none.
+    states.push([0.0; INPUT_LEN]);
+    states.push([1.0; INPUT_LEN]);
+    assert_kernels_agree(&plan, &states);
+}
+
+#[test]
+fn kernels_agree_with_weights_and_activations_at_their_bounds() {
+    // Every int8 weight −128 or 127 and the input zero point −128 with inputs quantised to 127:
+    // |x − z| = 255 and |w| = 128 at every tap, the largest products the packed split allows.
+    let mut blob = civs_model::random_blob(71, 16, false).unwrap();
+    let input_zero = format::OFF_ACTIVATIONS + 4;
+    blob[input_zero..input_zero + 4].copy_from_slice(&(-128i32).to_le_bytes());
+    for (layer, spans) in format::INT8.iter().enumerate() {
+        let weights = &mut blob[spans.weights.offset..spans.weights.end()];
+        for (i, w) in weights.iter_mut().enumerate() {
+            *w = if (i / 7 + layer) % 3 == 0 { 127 } else { 0x80 };
+        }
+    }
+    seal_crc(&mut blob);
+    let plan = Plan::from_blob(&blob).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(72);
+    let mut states: Vec<[f32; INPUT_LEN]> = vec![[1.0; INPUT_LEN], [-1.0; INPUT_LEN]];
+    // 2.0 saturates the quantiser at 127 (x − z = 255), 0.0 gives −128 (x − z = 0).
+    states.push(core::array::from_fn(|i| if i % 3 == 0 { 2.0 } else { 0.0 }));
+    states.extend(random_states(&mut rng, 4));
+    assert_kernels_agree(&plan, &states);
+}
