@@ -10,7 +10,7 @@ use civs_model::state::{input_index, random_states};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const FAST: [Int8Kernel; 2] = [Int8Kernel::PackedPairs, Int8Kernel::Blocks];
+const FAST: [Int8Kernel; 2] = [Int8Kernel::PackedPairs, Int8Kernel::Wide];
 
 fn assert_kernels_agree(plan: &Plan<'_>, states: &[[f32; INPUT_LEN]]) {
     let mut arena = Arena::new();

@@ -41,7 +41,7 @@ fn exercise(bytes: &[u8]) -> bool {
     let state = random_state(&mut ChaCha8Rng::seed_from_u64(1));
     let mut arena = Arena::new();
     let reference = plan.forward_i8_with(Int8Kernel::Reference, &state, &mut arena);
-    for kernel in [Int8Kernel::PackedPairs, Int8Kernel::Blocks] {
+    for kernel in [Int8Kernel::PackedPairs, Int8Kernel::Wide] {
         let fast = plan.forward_i8_with(kernel, &state, &mut arena);
         assert_eq!(fast.raw, reference.raw, "{kernel:?}");
     }

@@ -33,7 +33,12 @@ pub fn build(root: &Path, tools: &CrossTools, assets: &Path, target_dir: &Path) 
         .env("RUSTC", &tools.rustc)
         .env("RUSTC_BOOTSTRAP", "1")
         .env("CARGO_TARGET_THUMBV7EM_NONE_EABIHF_LINKER", &tools.linker)
-        .env("RUSTFLAGS", "-C link-arg=-Tlink.x -C linker-flavor=ld")
+        // Tuned for the core the image runs on: its scheduling model keeps the int8 kernels'
+        // loops free of register spills (docs/kernels.md).
+        .env(
+            "RUSTFLAGS",
+            "-C link-arg=-Tlink.x -C linker-flavor=ld -C target-cpu=cortex-m4",
+        )
         .env_remove("RUSTC_WRAPPER")
         .env_remove("RUSTC_WORKSPACE_WRAPPER")
         .env_remove("CARGO_ENCODED_RUSTFLAGS")

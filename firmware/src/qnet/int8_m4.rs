@@ -14,9 +14,9 @@
 //! 64-bit sum, sign-extended, are exactly `Σ a·w`, and the rest shifted down is exactly
 //! `Σ b·w` ([`split`]). Every sum is exact, so the results are the reference kernels' bits.
 //!
-//! - Convolutions pack the im2col patches of two output positions (`p₀ + p₁ · 2^23` per tap,
-//!   built once per position pair) and run two output channels per loop: per tap one word load,
-//!   two byte loads and two `SMLAL`, four MACs.
+//! - Convolutions pack the im2col patches of four output positions, two to a word
+//!   (`[p₀ + p₁ · 2^23, p₂ + p₃ · 2^23]` per tap, built once per group of positions), and run
+//!   one output channel per loop: per tap one `LDRD`, one `LDRSB` and two `SMLAL`, four MACs.
 //! - Dense layers have one input vector, so they pack the weights of two output channels instead
 //!   (`w₀ + w₁ · 2^23`, one extra add per tap): two MACs per `SMLAL`.
 
@@ -27,7 +27,8 @@ use super::requant::requantize_relu;
 
 /// Bit position of the second packed value.
 const PAIR_SHIFT: u32 = 23;
-/// Taps summed in one 64-bit accumulator before it is split: `CHUNK · 255 · 128 < 2^22`.
+/// Taps summed in one 64-bit accumulator before it is split: `CHUNK · 255 · 128 < 2^22`. Every
+/// layer's taps are a multiple of 4 (the weights are read a word at a time), so every chunk is.
 pub(crate) const CHUNK: usize = 128;
 
 const _: () = assert!((CHUNK as i64) * 255 * 128 < (1 << (PAIR_SHIFT - 1)));
@@ -41,6 +42,9 @@ const _: () = {
         #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
         let channels = LAYERS[i].out_channels;
         assert!(channels % 2 == 0);
+        #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
+        let taps = LAYERS[i].taps();
+        assert!(taps % 4 == 0);
         i += 1;
     }
 };
@@ -59,23 +63,74 @@ pub(crate) fn split(acc: i64) -> (i32, i32) {
     (low, high)
 }
 
-/// `[[Σ p₀·w₀, Σ p₁·w₀], [Σ p₀·w₁, Σ p₁·w₁]]` from the packed patch `p₀ + p₁·2^23` and two
-/// output channels' int8 weights.
-fn dot_2x2(packed: &[i32], w0: &[u8], w1: &[u8]) -> [[i32; 2]; 2] {
+/// Signed byte `k` (0 = lowest) of a little-endian weight word, as `SBFX` extracts it.
+fn weight(word: u32, k: u32) -> i32 {
+    (word.wrapping_shl(24 - 8 * k) as i32) >> 24
+}
+
+/// Four taps' weights as one little-endian word (one `LDR` instead of four `LDRSB`).
+fn weight_words(weights: &[u8]) -> impl Iterator<Item = u32> + '_ {
+    weights
+        .chunks_exact(4)
+        .map(|w| u32::from_le_bytes(w.try_into().unwrap_or_default()))
+}
+
+/// One chunk (at most [`CHUNK`] taps, a multiple of 4) of [`dot_four`]: the two 64-bit
+/// accumulators. Kept out of line so that its loop gets the registers to itself.
+#[inline(never)]
+fn chunk_four(packed: &[[i32; 2]], weights: &[u8]) -> (i64, i64) {
+    let mut acc = (0i64, 0i64);
+    for (p, word) in packed.chunks_exact(4).zip(weight_words(weights)) {
+        for (k, &[x0, x1]) in (0..4).zip(p) {
+            let u = i64::from(weight(word, k));
+            acc.0 = acc.0.wrapping_add(i64::from(x0) * u);
+            acc.1 = acc.1.wrapping_add(i64::from(x1) * u);
+        }
+    }
+    acc
+}
+
+/// One chunk of [`dot_two_pair`]: the first word's two positions against two output channels.
+#[inline(never)]
+fn chunk_two_pair(packed: &[[i32; 2]], w0: &[u8], w1: &[u8]) -> (i64, i64) {
+    let mut acc = (0i64, 0i64);
+    let words = weight_words(w0).zip(weight_words(w1));
+    for (p, (word0, word1)) in packed.chunks_exact(4).zip(words) {
+        for (k, &[x, _]) in (0..4).zip(p) {
+            let x = i64::from(x);
+            acc.0 = acc.0.wrapping_add(x * i64::from(weight(word0, k)));
+            acc.1 = acc.1.wrapping_add(x * i64::from(weight(word1, k)));
+        }
+    }
+    acc
+}
+
+/// `Σ p_j · w` for the four positions `j` packed two to a word, `packed[t] = [p₀ + p₁·2^23,
+/// p₂ + p₃·2^23]`: per tap one `LDRD`, a quarter `LDR` and one `SBFX` for the weight, and two
+/// `SMLAL`.
+fn dot_four(packed: &[[i32; 2]], weights: &[u8]) -> [i32; 4] {
+    let mut sums = [0i32; 4];
+    for (p, w) in packed.chunks(CHUNK).zip(weights.chunks(CHUNK)) {
+        let (acc0, acc1) = chunk_four(p, w);
+        let ((s0, s1), (s2, s3)) = (split(acc0), split(acc1));
+        for (sum, part) in sums.iter_mut().zip([s0, s1, s2, s3]) {
+            *sum = sum.wrapping_add(part);
+        }
+    }
+    sums
+}
+
+/// `[[Σ p₀·w₀, Σ p₁·w₀], [Σ p₀·w₁, Σ p₁·w₁]]` for the two positions packed in the first word
+/// of each tap and two output channels.
+fn dot_two_pair(packed: &[[i32; 2]], w0: &[u8], w1: &[u8]) -> [[i32; 2]; 2] {
     let mut sums = [[0i32; 2]; 2];
     let chunks = packed
         .chunks(CHUNK)
         .zip(w0.chunks(CHUNK))
         .zip(w1.chunks(CHUNK));
     for ((p, a), b) in chunks {
-        let (mut acc0, mut acc1) = (0i64, 0i64);
-        for ((&x, &u), &v) in p.iter().zip(a).zip(b) {
-            let x = i64::from(x);
-            acc0 = acc0.wrapping_add(x * i64::from(u as i8));
-            acc1 = acc1.wrapping_add(x * i64::from(v as i8));
-        }
-        let [s0, s1] = &mut sums;
-        for (s, acc) in [(s0, acc0), (s1, acc1)] {
+        let (acc0, acc1) = chunk_two_pair(p, a, b);
+        for (s, acc) in sums.iter_mut().zip([acc0, acc1]) {
             let (low, high) = split(acc);
             s[0] = s[0].wrapping_add(low);
             s[1] = s[1].wrapping_add(high);
@@ -84,16 +139,25 @@ fn dot_2x2(packed: &[i32], w0: &[u8], w1: &[u8]) -> [[i32; 2]; 2] {
     sums
 }
 
+/// One chunk of [`dot_pair_weights`].
+#[inline(never)]
+fn chunk_pair_weights(x: &[i16], w0: &[u8], w1: &[u8]) -> i64 {
+    let mut acc = 0i64;
+    let words = weight_words(w0).zip(weight_words(w1));
+    for (x, (word0, word1)) in x.chunks_exact(4).zip(words) {
+        for (k, &x) in (0..4).zip(x) {
+            let w = pack(weight(word0, k), weight(word1, k));
+            acc = acc.wrapping_add(i64::from(x) * i64::from(w));
+        }
+    }
+    acc
+}
+
 /// `[Σ x·w₀, Σ x·w₁]` for one input vector and two output channels' weights.
 fn dot_pair_weights(x: &[i16], w0: &[u8], w1: &[u8]) -> [i32; 2] {
     let mut sums = [0i32; 2];
     for ((c, a), b) in x.chunks(CHUNK).zip(w0.chunks(CHUNK)).zip(w1.chunks(CHUNK)) {
-        let mut acc = 0i64;
-        for ((&x, &u), &v) in c.iter().zip(a).zip(b) {
-            let w = pack(i32::from(u as i8), i32::from(v as i8));
-            acc = acc.wrapping_add(i64::from(x) * i64::from(w));
-        }
-        let (low, high) = split(acc);
+        let (low, high) = split(chunk_pair_weights(c, a, b));
         sums[0] = sums[0].wrapping_add(low);
         sums[1] = sums[1].wrapping_add(high);
     }
@@ -106,49 +170,79 @@ fn requant_pairs<'a>(layer: &Int8Layer<'a>) -> impl Iterator<Item = [Requant; 2]
     core::iter::from_fn(move || Some([all.next()?, all.next()?]))
 }
 
-/// A convolution with requantisation and ReLU, as [`super::int8::conv`]. `patch` holds at least
-/// `shape.taps()` values, `packed` as many.
-#[allow(clippy::too_many_arguments)] // the reference kernel's arguments plus the packed patch
+/// Add position `x − z` into word `WORD` of a packed tap, shifted by `SHIFT` bits (position j
+/// of a group goes to word j / 2, shifted by 23 bits when j is odd).
+fn add_lane<const WORD: usize, const SHIFT: u32>(w: &mut [i32; 2], x: i8, z: i32) {
+    if let Some(w) = w.get_mut(WORD) {
+        *w = w.wrapping_add((i32::from(x) - z).wrapping_shl(SHIFT));
+    }
+}
+
+/// Output positions computed together: two packed words per tap.
+const GROUP: usize = 4;
+
+/// A convolution with requantisation and ReLU, as [`super::int8::conv`]. `packed` holds at
+/// least `shape.taps()` words.
+///
+/// Output positions go in groups of four, their patches packed into `packed` (padded taps and
+/// absent positions stay 0); a group with at most two positions uses only the first word.
 pub(crate) fn conv(
     shape: &LayerShape,
     layer: &Int8Layer<'_>,
     zero_in: i32,
     zero_out: i32,
     input: &[i8],
-    patch: &mut [i16],
-    packed: &mut [i32],
+    packed: &mut [[i32; 2]],
     output: &mut [i8],
 ) {
     let taps = shape.taps();
     let positions = shape.out_h * shape.out_w;
-    let patch = patch.get_mut(..taps).unwrap_or_default();
     let packed = packed.get_mut(..taps).unwrap_or_default();
-    // The loader keeps zero points in −128..=127, so `x − z` fits an i16.
-    let z = zero_in.clamp(-128, 127) as i16;
-    let centred = |x: i8| i16::from(x) - z;
-    for first in (0..positions).step_by(2) {
-        let (oy, ox) = (first / shape.out_w, first % shape.out_w);
-        patch::fill(shape, input, oy, ox, patch, 0i16, centred);
-        for (q, &p) in packed.iter_mut().zip(patch.iter()) {
-            *q = i32::from(p);
+    for first in (0..positions).step_by(GROUP) {
+        let count = GROUP.min(positions - first);
+        packed.iter_mut().for_each(|w| *w = [0, 0]);
+        // The loader keeps zero points in −128..=127, so `x − z` lies in −255..=255.
+        let z = zero_in.clamp(-128, 127);
+        let at = |j: usize| ((first + j) / shape.out_w, (first + j) % shape.out_w);
+        let (oy, ox) = at(0);
+        patch::visit(shape, input, oy, ox, packed, |w, x| add_lane::<0, 0>(w, x, z));
+        if count > 1 {
+            let (oy, ox) = at(1);
+            patch::visit(shape, input, oy, ox, packed, |w, x| {
+                add_lane::<0, PAIR_SHIFT>(w, x, z)
+            });
         }
-        // An odd last position pairs with an all-zero patch, whose sums are 0 and unused.
-        let second = first + 1;
-        if second < positions {
-            let (oy, ox) = (second / shape.out_w, second % shape.out_w);
-            patch::fill(shape, input, oy, ox, patch, 0i16, centred);
-            for (q, &p) in packed.iter_mut().zip(patch.iter()) {
-                *q = pack(*q, i32::from(p));
-            }
+        if count > 2 {
+            let (oy, ox) = at(2);
+            patch::visit(shape, input, oy, ox, packed, |w, x| add_lane::<1, 0>(w, x, z));
         }
-        let rows = layer.weights.chunks_exact(2 * taps);
-        for (pair, (weights, rq)) in rows.zip(requant_pairs(layer)).enumerate() {
-            let (w0, w1) = weights.split_at(taps);
-            let sums = dot_2x2(packed, w0, w1);
-            for ((channel, row), rq) in (2 * pair..).zip(sums).zip(rq) {
-                for (position, sum) in (first..positions).zip(row) {
+        if count > 3 {
+            let (oy, ox) = at(3);
+            patch::visit(shape, input, oy, ox, packed, |w, x| {
+                add_lane::<1, PAIR_SHIFT>(w, x, z)
+            });
+        }
+        if count > 2 {
+            let rows = layer.weights.chunks_exact(taps);
+            for (channel, (weights, rq)) in rows.zip(layer.requant()).enumerate() {
+                let sums = dot_four(packed, weights);
+                let base = channel * positions + first;
+                let outputs = output.iter_mut().skip(base).take(count);
+                for (out, sum) in outputs.zip(sums) {
                     let acc = rq.bias.wrapping_add(sum);
-                    if let Some(out) = output.get_mut(channel * positions + position) {
+                    *out = requantize_relu(acc, rq.multiplier, rq.shift, zero_out);
+                }
+            }
+        } else {
+            let rows = layer.weights.chunks_exact(2 * taps);
+            for (pair, (weights, rq)) in rows.zip(requant_pairs(layer)).enumerate() {
+                let (w0, w1) = weights.split_at(taps);
+                let sums = dot_two_pair(packed, w0, w1);
+                for ((channel, row), rq) in (2 * pair..).zip(sums).zip(rq) {
+                    let base = channel * positions + first;
+                    let outputs = output.iter_mut().skip(base).take(count);
+                    for (out, sum) in outputs.zip(row) {
+                        let acc = rq.bias.wrapping_add(sum);
                         *out = requantize_relu(acc, rq.multiplier, rq.shift, zero_out);
                     }
                 }
@@ -233,19 +327,24 @@ mod tests {
     }
 
     #[test]
-    fn dot_2x2_matches_plain_sums_over_several_chunks() {
-        // 300 taps (chunks of 128, 128, 44), extreme values: every sum is checkable by hand.
-        let p0 = [-255i16; 300];
-        let p1 = [255i16; 300];
-        let packed: [i32; 300] = core::array::from_fn(|t| {
-            pack(i32::from(p0[t]), i32::from(p1[t]))
-        });
-        let w0 = [(-128i8) as u8; 300];
-        let w1 = [127u8; 300];
-        let sums = dot_2x2(&packed, &w0, &w1);
-        assert_eq!(sums, [[300 * 32_640, -300 * 32_640], [-300 * 32_385, 300 * 32_385]]);
+    fn packed_dots_match_plain_sums_over_several_chunks() {
+        // 300 taps (chunks of 128, 128, 44) at the extreme values, sums checkable by hand:
+        // positions −255, 255, 1, −1 against weights −128.
+        let packed = [[pack(-255, 255), pack(1, -1)]; 300];
+        let w = [(-128i8) as u8; 300];
+        let n = 300 * 128;
+        assert_eq!(dot_four(&packed, &w), [255 * n, -255 * n, -n, n]);
+        let ones = [1u8; 300];
         assert_eq!(
-            dot_pair_weights(&p1, &w0, &w1),
+            dot_two_pair(&packed, &w, &ones),
+            [[255 * n, -255 * n], [-255 * 300, 255 * 300]]
+        );
+        // Bytes of one word, lowest first: 0x80 is −128, 0x7F is 127, 0xFF is −1.
+        assert_eq!([0, 1, 2, 3].map(|k| weight(0x01FF_7F80, k)), [-128, 127, -1, 1]);
+        let x = [255i16; 300];
+        let w1 = [127u8; 300];
+        assert_eq!(
+            dot_pair_weights(&x, &w, &w1),
             [-300 * 32_640, 300 * 32_385]
         );
     }

@@ -9,9 +9,8 @@
 //! clamped the activations, adds exactly 0 and is skipped: a bit mask per patch says which
 //! blocks to sum. Integer sums are exact in any order, so the bits are the reference kernels'.
 
-use super::arch::{LayerShape, LAYERS, MAX_TAPS};
-use super::int8::{centre, le_i32, Int8Layer};
-use super::patch;
+use super::arch::{LayerKind, LayerShape, LAYERS, MAX_TAPS};
+use super::int8::{self, centre, le_i32, Int8Layer};
 use super::requant::requantize_relu;
 
 /// Taps of one block.
@@ -69,36 +68,116 @@ fn dot_masked(patch: &[i16], mask: BlockMask, weights: &[u8]) -> i32 {
     sum
 }
 
+/// Capacity of [`WideScratch`]'s input: the largest convolution input (conv1's 14 × 10 × 15).
+/// On 32-bit Arm (a Cortex-M's few kilobytes of RAM) it is 0, and these kernels then run every
+/// convolution on all its channels.
+const MAX_CONV_INPUT: usize = if cfg!(target_arch = "arm") {
+    0
+} else {
+    max_conv(true)
+};
+/// Capacity of [`WideScratch`]'s weights: the largest convolution (conv3's 64 × 576), or 0 on
+/// 32-bit Arm.
+const MAX_CONV_WEIGHTS: usize = if cfg!(target_arch = "arm") {
+    0
+} else {
+    max_conv(false)
+};
+
+const fn max_conv(input: bool) -> usize {
+    let mut best = 0;
+    let mut i = 0;
+    while i < LAYERS.len() {
+        #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
+        let shape = &LAYERS[i];
+        let len = if input {
+            shape.input_len()
+        } else {
+            shape.weight_len()
+        };
+        if matches!(shape.kind, LayerKind::Conv) && len > best {
+            best = len;
+        }
+        i += 1;
+    }
+    best
+}
+
+/// Scratch of the host convolutions: the input and weights restricted to the input channels
+/// that are not all zero.
+pub(crate) struct WideScratch {
+    input: [i8; MAX_CONV_INPUT],
+    weights: [u8; MAX_CONV_WEIGHTS],
+}
+
+impl WideScratch {
+    pub(crate) const fn new() -> Self {
+        WideScratch {
+            input: [0; MAX_CONV_INPUT],
+            weights: [0; MAX_CONV_WEIGHTS],
+        }
+    }
+}
+
 /// A convolution with requantisation and ReLU, as [`super::int8::conv`].
+///
+/// An input channel whose values all equal the zero point (a Table I category absent from the
+/// whole window, a filter the ReLU clamped everywhere) adds exactly 0 to every output, so the
+/// convolution runs on the other channels only: their planes and every output channel's
+/// weights for them are copied once per layer into `scratch`, and the reference kernel runs on
+/// that smaller layer. With every channel present it runs on the layer as it is.
+#[allow(clippy::too_many_arguments)] // the reference kernel's arguments plus the scratch
 pub(crate) fn conv(
     shape: &LayerShape,
     layer: &Int8Layer<'_>,
     zero_in: i32,
     zero_out: i32,
     input: &[i8],
-    scratch: &mut [i16],
+    patch: &mut [i16],
+    scratch: &mut WideScratch,
     output: &mut [i8],
 ) {
-    let taps = shape.taps();
-    let plane_out = shape.out_h * shape.out_w;
-    let patch = scratch.get_mut(..taps).unwrap_or_default();
-    // The loader keeps zero points in −128..=127, so `x − z` fits an i16.
-    let z = zero_in.clamp(-128, 127) as i16;
-    for oy in 0..shape.out_h {
-        for ox in 0..shape.out_w {
-            patch::fill(shape, input, oy, ox, patch, 0i16, |x: i8| i16::from(x) - z);
-            let mask = nonzero_blocks(patch);
-            let position = oy * shape.out_w + ox;
-            let outputs = output.iter_mut().skip(position).step_by(plane_out);
-            let channels = outputs
-                .zip(layer.weights.chunks_exact(taps))
-                .zip(layer.requant());
-            for ((out, w), rq) in channels {
-                let acc = rq.bias.wrapping_add(dot_masked(patch, mask, w));
-                *out = requantize_relu(acc, rq.multiplier, rq.shift, zero_out);
+    let plane = shape.in_h * shape.in_w;
+    let z = zero_in.clamp(-128, 127) as i8;
+    let planes = input.chunks_exact(plane).take(shape.in_channels);
+    let present = planes.clone().filter(|p| p.iter().any(|&x| x != z)).count();
+    let kernel = shape.kernel_h * shape.kernel_w;
+    let compact = LayerShape {
+        in_channels: present,
+        ..*shape
+    };
+    let fits = compact.input_len() <= MAX_CONV_INPUT && compact.weight_len() <= MAX_CONV_WEIGHTS;
+    // No channel present (an all-zero input) also takes the reference path: it needs no
+    // special case there.
+    if present == shape.in_channels || present == 0 || !fits {
+        return int8::conv(shape, layer, zero_in, zero_out, input, patch, output);
+    }
+    let WideScratch { input: x, weights } = scratch;
+    let mut used = 0;
+    for (c, p) in planes.enumerate() {
+        if p.iter().all(|&v| v == z) {
+            continue;
+        }
+        if let Some(dst) = x.get_mut(used * plane..(used + 1) * plane) {
+            dst.copy_from_slice(p);
+        }
+        let rows = layer.weights.chunks_exact(shape.taps());
+        let compact_rows = weights.chunks_exact_mut(compact.taps());
+        for (row, compact_row) in rows.zip(compact_rows) {
+            let src = row.get(c * kernel..(c + 1) * kernel);
+            let dst = compact_row.get_mut(used * kernel..(used + 1) * kernel);
+            if let (Some(src), Some(dst)) = (src, dst) {
+                dst.copy_from_slice(src);
             }
         }
+        used += 1;
     }
+    let compact_layer = Int8Layer {
+        weights: weights.get(..compact.weight_len()).unwrap_or_default(),
+        ..*layer
+    };
+    let x = x.get(..compact.input_len()).unwrap_or_default();
+    int8::conv(&compact, &compact_layer, zero_in, zero_out, x, patch, output);
 }
 
 /// A dense layer with requantisation and ReLU, as [`super::int8::dense`].

@@ -89,17 +89,20 @@ pub struct Arena {
     i8_a: [i8; I8_A_LEN],
     i8_b: [i8; I8_B_LEN],
     patch_i16: [i16; MAX_TAPS],
-    packed: [i32; MAX_TAPS],
+    packed: [[i32; 2]; MAX_TAPS],
+    wide: int8_wide::WideScratch,
     f32_a: [f32; F32_A_LEN],
     f32_b: [f32; F32_B_LEN],
     patch_f32: [f32; MAX_TAPS],
 }
 
-/// Size of an [`Arena`] in bytes (18 708: int8 2100 + 1120, i16 patch 1792, packed patch pair
-/// 3584 for [`Int8Kernel::PackedPairs`], f32 4480 + 2048, f32 patch 3584).
+/// Size of an [`Arena`] in bytes: on 32-bit Arm 22 292 (int8 2100 + 1120, i16 patch 1792, the
+/// packed patches of four positions for [`Int8Kernel::PackedPairs`] 7168, f32 4480 + 2048, f32
+/// patch 3584); elsewhere 61 256, with the 38 964 bytes of [`Int8Kernel::Wide`]'s compacted
+/// convolution input and weights.
 pub const ARENA_BYTES: usize = core::mem::size_of::<Arena>();
 
-const _: () = assert!(ARENA_BYTES == 18_708);
+const _: () = assert!(ARENA_BYTES == if cfg!(target_arch = "arm") { 22_292 } else { 61_256 });
 
 /// Which kernels compute the int8 forward pass. All give the same bits (integer sums are exact
 /// in any order; `model/tests/forward_paths.rs` and the proptests check it); they differ in speed
@@ -111,18 +114,19 @@ pub enum Int8Kernel {
     /// Two MACs per 64-bit multiply-accumulate (`SMLAL`) on packed operands: the Cortex-M4F's
     /// kernels (`int8_m4.rs`).
     PackedPairs,
-    /// Fixed-length 32-tap dot products that vectorise, all-zero blocks skipped: the host's
-    /// kernels (`int8_wide.rs`).
-    Blocks,
+    /// The reference dot products (which vectorise) on the input channels that are not all
+    /// zero, and all-zero 32-tap blocks of dense inputs skipped: the host's kernels
+    /// (`int8_wide.rs`).
+    Wide,
 }
 
 impl Int8Kernel {
     /// The kernels [`Plan::forward_i8`] uses on this target: [`Int8Kernel::PackedPairs`] on
-    /// 32-bit Arm (Cortex-M), [`Int8Kernel::Blocks`] elsewhere.
+    /// 32-bit Arm (Cortex-M), [`Int8Kernel::Wide`] elsewhere.
     pub const NATIVE: Int8Kernel = if cfg!(target_arch = "arm") {
         Int8Kernel::PackedPairs
     } else {
-        Int8Kernel::Blocks
+        Int8Kernel::Wide
     };
 }
 
@@ -133,7 +137,8 @@ impl Arena {
             i8_a: [0; I8_A_LEN],
             i8_b: [0; I8_B_LEN],
             patch_i16: [0; MAX_TAPS],
-            packed: [0; MAX_TAPS],
+            packed: [[0; 2]; MAX_TAPS],
+            wide: int8_wide::WideScratch::new(),
             f32_a: [0.0; F32_A_LEN],
             f32_b: [0.0; F32_B_LEN],
             patch_f32: [0.0; MAX_TAPS],
@@ -246,6 +251,7 @@ impl<'a> Plan<'a> {
             i8_b,
             patch_i16,
             packed,
+            wide,
             ..
         } = arena;
 
@@ -264,16 +270,17 @@ impl<'a> Plan<'a> {
                     (zero_in, zero_out): (i32, i32),
                     input: &[i8],
                     patch: &mut [i16],
-                    packed: &mut [i32],
+                    packed: &mut [[i32; 2]],
+                    wide: &mut int8_wide::WideScratch,
                     output: &mut [i8]| match kernel {
             Int8Kernel::Reference => {
                 int8::conv(shape, layer, zero_in, zero_out, input, patch, output)
             }
-            Int8Kernel::PackedPairs => int8_m4::conv(
-                shape, layer, zero_in, zero_out, input, patch, packed, output,
-            ),
-            Int8Kernel::Blocks => {
-                int8_wide::conv(shape, layer, zero_in, zero_out, input, patch, output)
+            Int8Kernel::PackedPairs => {
+                int8_m4::conv(shape, layer, zero_in, zero_out, input, packed, output)
+            }
+            Int8Kernel::Wide => {
+                int8_wide::conv(shape, layer, zero_in, zero_out, input, patch, wide, output)
             }
         };
         let b1 = prefix_mut(i8_b, CONV1.output_len());
@@ -284,6 +291,7 @@ impl<'a> Plan<'a> {
             prefix(i8_a, CONV1.input_len()),
             patch_i16,
             packed,
+            wide,
             b1,
         );
         let a2_out = prefix_mut(i8_a, CONV2.output_len());
@@ -294,6 +302,7 @@ impl<'a> Plan<'a> {
             prefix(i8_b, CONV2.input_len()),
             patch_i16,
             packed,
+            wide,
             a2_out,
         );
         let b3 = prefix_mut(i8_b, CONV3.output_len());
@@ -304,6 +313,7 @@ impl<'a> Plan<'a> {
             prefix(i8_a, CONV3.input_len()),
             patch_i16,
             packed,
+            wide,
             b3,
         );
         let a4_out = prefix_mut(i8_a, FC1.output_len());
@@ -313,7 +323,7 @@ impl<'a> Plan<'a> {
             Int8Kernel::PackedPairs => {
                 int8_m4::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out)
             }
-            Int8Kernel::Blocks => int8_wide::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out),
+            Int8Kernel::Wide => int8_wide::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out),
         }
         let fc2_in = prefix(i8_a, FC2.input_len());
         let raw: [i32; ACTIONS] = match kernel {
@@ -323,7 +333,7 @@ impl<'a> Plan<'a> {
             Int8Kernel::PackedPairs => {
                 int8_m4::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16)
             }
-            Int8Kernel::Blocks => int8_wide::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16),
+            Int8Kernel::Wide => int8_wide::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16),
         };
 
         let q = core::array::from_fn(|a| {

@@ -52,20 +52,41 @@ pub(crate) fn fill<S: Copy, T: Copy>(
     let cols = window(ox, shape.stride, shape.pad, shape.kernel_w, shape.in_w);
     let full =
         rows.k0 == 0 && rows.k1 == shape.kernel_h && cols.k0 == 0 && cols.k1 == shape.kernel_w;
+    if !full {
+        patch.iter_mut().take(shape.taps()).for_each(|p| *p = zero);
+    }
+    visit(shape, input, oy, ox, patch, |d, s| *d = map(s));
+}
+
+/// Call `store(patch[tap], input value)` for every tap of output `(oy, ox)` that lies inside the
+/// input, in the weights' order; padded taps are not visited.
+pub(crate) fn visit<S: Copy, T>(
+    shape: &LayerShape,
+    input: &[S],
+    oy: usize,
+    ox: usize,
+    patch: &mut [T],
+    store: impl Fn(&mut T, S),
+) {
+    let rows = window(oy, shape.stride, shape.pad, shape.kernel_h, shape.in_h);
+    let cols = window(ox, shape.stride, shape.pad, shape.kernel_w, shape.in_w);
     let plane = shape.in_h * shape.in_w;
     let taps = shape.kernel_h * shape.kernel_w;
-    let channels = input.chunks_exact(plane).zip(patch.chunks_exact_mut(taps));
-    for (x_c, p_c) in channels.take(shape.in_channels) {
-        if !full {
-            p_c.fill(zero);
-        }
-        let kernel_rows = p_c.chunks_exact_mut(shape.kernel_w).enumerate();
-        for (ky, p_row) in kernel_rows.take(rows.k1).skip(rows.k0) {
-            let iy = rows.first + (ky - rows.k0);
-            let src = x_c.get(iy * shape.in_w + cols.first..).unwrap_or_default();
-            let dst = p_row.get_mut(cols.k0..cols.k1).unwrap_or_default();
-            for (d, &s) in dst.iter_mut().zip(src) {
-                *d = map(s);
+    // Every row copies the same number of valid columns: slices of exactly that length keep the
+    // inner loop free of bounds arithmetic.
+    let width = cols.k1 - cols.k0;
+    for c in 0..shape.in_channels {
+        let x_c = input.get(c * plane..).unwrap_or_default();
+        let p_c = patch.get_mut(c * taps..).unwrap_or_default();
+        for ky in rows.k0..rows.k1 {
+            let from = (rows.first + ky - rows.k0) * shape.in_w + cols.first;
+            let to = ky * shape.kernel_w + cols.k0;
+            let src = x_c.get(from..from + width);
+            let dst = p_c.get_mut(to..to + width);
+            if let (Some(src), Some(dst)) = (src, dst) {
+                for (d, &s) in dst.iter_mut().zip(src) {
+                    store(d, s);
+                }
             }
         }
     }
