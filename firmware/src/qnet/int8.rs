@@ -95,7 +95,12 @@ pub(crate) fn conv(
 }
 
 /// Fill the first `shape.in_channels` values of `scratch` with `x − z_in` and return them.
-pub(crate) fn centre<'s>(shape: &LayerShape, zero_in: i32, input: &[i8], scratch: &'s mut [i16]) -> &'s [i16] {
+pub(crate) fn centre<'s>(
+    shape: &LayerShape,
+    zero_in: i32,
+    input: &[i8],
+    scratch: &'s mut [i16],
+) -> &'s [i16] {
     let z = zero_in.clamp(-128, 127) as i16;
     let centred = scratch.get_mut(..shape.in_channels).unwrap_or_default();
     for (p, &x) in centred.iter_mut().zip(input) {

@@ -20,9 +20,8 @@
 //! - Dense layers have one input vector, so they pack the weights of two output channels instead
 //!   (`w₀ + w₁ · 2^23`, one extra add per tap): two MACs per `SMLAL`.
 
-use super::arch::{LayerShape, LAYERS};
+use super::arch::{LayerKind, LayerShape, LAYERS};
 use super::int8::{centre, le_i32, Int8Layer, Requant};
-use super::patch;
 use super::requant::requantize_relu;
 
 /// Bit position of the second packed value.
@@ -45,6 +44,10 @@ const _: () = {
         #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
         let taps = LAYERS[i].taps();
         assert!(taps % 4 == 0);
+        // Dense layers are read in whole chunks ([`dot_pair_rows`]).
+        #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
+        let dense = matches!(LAYERS[i].kind, LayerKind::Dense);
+        assert!(!dense || taps % CHUNK == 0);
         i += 1;
     }
 };
@@ -105,6 +108,33 @@ fn chunk_two_pair(packed: &[[i32; 2]], w0: &[u8], w1: &[u8]) -> (i64, i64) {
     acc
 }
 
+/// One chunk of [`dot_six`]: three 64-bit accumulators.
+#[inline(never)]
+fn chunk_six(packed: &[[i32; 3]], weights: &[u8]) -> [i64; 3] {
+    let mut acc = [0i64; 3];
+    for (p, word) in packed.chunks_exact(4).zip(weight_words(weights)) {
+        for (k, words) in (0..4).zip(p) {
+            let u = i64::from(weight(word, k));
+            for (a, &x) in acc.iter_mut().zip(words) {
+                *a = a.wrapping_add(i64::from(x) * u);
+            }
+        }
+    }
+    acc
+}
+
+/// `Σ p_j · w` for six positions packed two to a word, three words per tap.
+fn dot_six(packed: &[[i32; 3]], weights: &[u8]) -> [i32; 6] {
+    let mut sums = [0i32; 6];
+    for (p, w) in packed.chunks(CHUNK).zip(weights.chunks(CHUNK)) {
+        let [a, b, c] = chunk_six(p, w).map(split);
+        for (sum, part) in sums.iter_mut().zip([a.0, a.1, b.0, b.1, c.0, c.1]) {
+            *sum = sum.wrapping_add(part);
+        }
+    }
+    sums
+}
+
 /// `Σ p_j · w` for the four positions `j` packed two to a word, `packed[t] = [p₀ + p₁·2^23,
 /// p₂ + p₃·2^23]`: per tap one `LDRD`, a quarter `LDR` and one `SBFX` for the weight, and two
 /// `SMLAL`.
@@ -139,25 +169,31 @@ fn dot_two_pair(packed: &[[i32; 2]], w0: &[u8], w1: &[u8]) -> [[i32; 2]; 2] {
     sums
 }
 
-/// One chunk of [`dot_pair_weights`].
+/// One full chunk of [`dot_pair_weights`] for a layer of `IN` inputs: `rows` starts at the
+/// chunk's first weight of output channel `o`, so output channel `o + 1`'s weights sit `IN`
+/// bytes further, an offset the compiler folds into every load.
 #[inline(never)]
-fn chunk_pair_weights(x: &[i16], w0: &[u8], w1: &[u8]) -> i64 {
-    let mut acc = 0i64;
-    let words = weight_words(w0).zip(weight_words(w1));
-    for (x, (word0, word1)) in x.chunks_exact(4).zip(words) {
-        for (k, &x) in (0..4).zip(x) {
-            let w = pack(weight(word0, k), weight(word1, k));
-            acc = acc.wrapping_add(i64::from(x) * i64::from(w));
-        }
-    }
-    acc
+fn chunk_pair_rows<const IN: usize>(x: &[i16; CHUNK], rows: &[u8]) -> i64 {
+    let Some(rows) = rows.get(..IN + CHUNK) else {
+        return 0;
+    };
+    let (w0, w1) = rows.split_at(IN);
+    x.iter().zip(w0).zip(w1).fold(0i64, |acc, ((&x, &u), &v)| {
+        let w = pack(i32::from(u as i8), i32::from(v as i8));
+        acc.wrapping_add(i64::from(x) * i64::from(w))
+    })
 }
 
-/// `[Σ x·w₀, Σ x·w₁]` for one input vector and two output channels' weights.
-fn dot_pair_weights(x: &[i16], w0: &[u8], w1: &[u8]) -> [i32; 2] {
+/// `[Σ x·w₀, Σ x·w₁]` for one input vector of `IN` values (a multiple of [`CHUNK`]) and two
+/// output channels' weights, `rows` = both rows, `2 · IN` bytes.
+fn dot_pair_rows<const IN: usize>(x: &[i16], rows: &[u8]) -> [i32; 2] {
     let mut sums = [0i32; 2];
-    for ((c, a), b) in x.chunks(CHUNK).zip(w0.chunks(CHUNK)).zip(w1.chunks(CHUNK)) {
-        let (low, high) = split(chunk_pair_weights(c, a, b));
+    let (chunks, _) = x.as_chunks::<CHUNK>();
+    for (k, chunk) in chunks.iter().enumerate().take(IN / CHUNK) {
+        let (low, high) = split(chunk_pair_rows::<IN>(
+            chunk,
+            rows.get(k * CHUNK..).unwrap_or_default(),
+        ));
         sums[0] = sums[0].wrapping_add(low);
         sums[1] = sums[1].wrapping_add(high);
     }
@@ -170,58 +206,162 @@ fn requant_pairs<'a>(layer: &Int8Layer<'a>) -> impl Iterator<Item = [Requant; 2]
     core::iter::from_fn(move || Some([all.next()?, all.next()?]))
 }
 
-/// Add position `x − z` into word `WORD` of a packed tap, shifted by `SHIFT` bits (position j
-/// of a group goes to word j / 2, shifted by 23 bits when j is odd).
-fn add_lane<const WORD: usize, const SHIFT: u32>(w: &mut [i32; 2], x: i8, z: i32) {
-    if let Some(w) = w.get_mut(WORD) {
-        *w = w.wrapping_add((i32::from(x) - z).wrapping_shl(SHIFT));
+/// Largest zero-padded convolution input, `in_channels × (in_h + 2·pad) × (in_w + 2·pad)`
+/// (conv1's 14 × 16 × 21 = 4704), the capacity of the padded-input scratch.
+pub(crate) const MAX_PADDED: usize = max_padded();
+
+const fn max_padded() -> usize {
+    let mut best = 0;
+    let mut i = 0;
+    while i < LAYERS.len() {
+        #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
+        let s = &LAYERS[i];
+        let len = s.in_channels * (s.in_h + 2 * s.pad) * (s.in_w + 2 * s.pad);
+        if len > best {
+            best = len;
+        }
+        i += 1;
+    }
+    best
+}
+
+/// Copy the layer input into `padded` with `pad` rows and columns of the zero point around each
+/// channel, so that every output position reads a full `kernel_h × kernel_w` window.
+fn pad_input<'p>(shape: &LayerShape, input: &[i8], zero: i8, padded: &'p mut [i8]) -> &'p [i8] {
+    let (ph, pw) = (shape.in_h + 2 * shape.pad, shape.in_w + 2 * shape.pad);
+    let padded = padded
+        .get_mut(..shape.in_channels * ph * pw)
+        .unwrap_or_default();
+    padded.fill(zero);
+    let rows = input.chunks_exact(shape.in_w);
+    let channel_rows = (0..shape.in_channels).flat_map(|c| (0..shape.in_h).map(move |y| (c, y)));
+    for ((c, y), row) in channel_rows.zip(rows) {
+        let at = (c * ph + y + shape.pad) * pw + shape.pad;
+        if let Some(dst) = padded.get_mut(at..at + shape.in_w) {
+            dst.copy_from_slice(row);
+        }
+    }
+    padded
+}
+
+/// Pack the patches of positions `first .. first + count` (count ≤ 4; a missing position
+/// repeats `first`, and its sums are not used): `packed[t] = [p₀ + p₁·2^23, p₂ + p₃·2^23]` with
+/// `p_j = x − z` under tap `t` of position `j`, read from the padded input. Each packed word is
+/// `(x₀ + x₁·2^23) − (z + z·2^23)`, the same integer.
+fn pack_group(
+    shape: &LayerShape,
+    padded: &[i8],
+    zero: i32,
+    (first, count): (usize, usize),
+    packed: &mut [[i32; 2]],
+) {
+    let (ph, pw) = (shape.in_h + 2 * shape.pad, shape.in_w + 2 * shape.pad);
+    let offset = |j: usize| {
+        let position = first + if j < count { j } else { 0 };
+        let (oy, ox) = (position / shape.out_w, position % shape.out_w);
+        (oy * pw + ox) * shape.stride
+    };
+    let base = [offset(0), offset(1), offset(2), offset(3)];
+    let zz = pack(zero, zero);
+    let width = shape.kernel_w;
+    let mut rows = packed.chunks_exact_mut(width);
+    for plane in padded.chunks_exact(ph * pw).take(shape.in_channels) {
+        // Offsets of the four windows' current row within the channel's padded plane.
+        let mut at = base;
+        for _ in 0..shape.kernel_h {
+            let Some(dst) = rows.next() else {
+                return;
+            };
+            let [s0, s1, s2, s3] = at.map(|a| plane.get(a..a + width).unwrap_or_default());
+            let taps = dst.iter_mut().zip(s0).zip(s1).zip(s2).zip(s3);
+            for ((((d, &x0), &x1), &x2), &x3) in taps {
+                let lo = pack(i32::from(x0), i32::from(x1)).wrapping_sub(zz);
+                let hi = pack(i32::from(x2), i32::from(x3)).wrapping_sub(zz);
+                *d = [lo, hi];
+            }
+            at = at.map(|a| a + pw);
+        }
+    }
+}
+
+/// [`pack_group`] for the six positions `first .. first + 6`, three words per tap.
+fn pack_six(shape: &LayerShape, padded: &[i8], zero: i32, first: usize, packed: &mut [[i32; 3]]) {
+    let (ph, pw) = (shape.in_h + 2 * shape.pad, shape.in_w + 2 * shape.pad);
+    let base: [usize; 6] = core::array::from_fn(|j| {
+        let (oy, ox) = ((first + j) / shape.out_w, (first + j) % shape.out_w);
+        (oy * pw + ox) * shape.stride
+    });
+    let zz = pack(zero, zero);
+    let width = shape.kernel_w;
+    let mut rows = packed.chunks_exact_mut(width);
+    for plane in padded.chunks_exact(ph * pw).take(shape.in_channels) {
+        let mut at = base;
+        for _ in 0..shape.kernel_h {
+            let Some(dst) = rows.next() else {
+                return;
+            };
+            let [s0, s1, s2, s3, s4, s5] = at.map(|a| plane.get(a..a + width).unwrap_or_default());
+            let taps = dst
+                .iter_mut()
+                .zip(s0)
+                .zip(s1)
+                .zip(s2)
+                .zip(s3)
+                .zip(s4)
+                .zip(s5);
+            for ((((((d, &x0), &x1), &x2), &x3), &x4), &x5) in taps {
+                let word = |a: i8, b: i8| pack(i32::from(a), i32::from(b)).wrapping_sub(zz);
+                *d = [word(x0, x1), word(x2, x3), word(x4, x5)];
+            }
+            at = at.map(|a| a + pw);
+        }
     }
 }
 
 /// Output positions computed together: two packed words per tap.
 const GROUP: usize = 4;
 
-/// A convolution with requantisation and ReLU, as [`super::int8::conv`]. `packed` holds at
-/// least `shape.taps()` words.
+/// A convolution with requantisation and ReLU, as [`super::int8::conv`]. `padded` holds at
+/// least [`MAX_PADDED`] values, `packed` at least `shape.taps()` words.
 ///
-/// Output positions go in groups of four, their patches packed into `packed` (padded taps and
-/// absent positions stay 0); a group with at most two positions uses only the first word.
+/// The input is copied once into `padded` with its zero-point border; output positions then go
+/// in groups of four, their patches packed into `packed`; a group of at most two positions uses
+/// only the first word, against two output channels at a time.
 pub(crate) fn conv(
     shape: &LayerShape,
     layer: &Int8Layer<'_>,
     zero_in: i32,
     zero_out: i32,
     input: &[i8],
-    packed: &mut [[i32; 2]],
+    (padded, packed): (&mut [i8], &mut [i32]),
     output: &mut [i8],
 ) {
     let taps = shape.taps();
     let positions = shape.out_h * shape.out_w;
+    // The loader keeps zero points in −128..=127, so `x − z` lies in −255..=255.
+    let z = zero_in.clamp(-128, 127);
+    let padded = pad_input(shape, input, z as i8, padded);
+    if positions == 6 {
+        // conv2 and conv3: all six positions in one group, three words per tap.
+        let (packed, _) = packed.as_chunks_mut::<3>();
+        let packed = packed.get_mut(..taps).unwrap_or_default();
+        pack_six(shape, padded, z, 0, packed);
+        let rows = layer.weights.chunks_exact(taps);
+        for (channel, (weights, rq)) in rows.zip(layer.requant()).enumerate() {
+            let sums = dot_six(packed, weights);
+            let outputs = output.iter_mut().skip(channel * positions).take(positions);
+            for (out, sum) in outputs.zip(sums) {
+                let acc = rq.bias.wrapping_add(sum);
+                *out = requantize_relu(acc, rq.multiplier, rq.shift, zero_out);
+            }
+        }
+        return;
+    }
+    let (packed, _) = packed.as_chunks_mut::<2>();
     let packed = packed.get_mut(..taps).unwrap_or_default();
     for first in (0..positions).step_by(GROUP) {
         let count = GROUP.min(positions - first);
-        packed.iter_mut().for_each(|w| *w = [0, 0]);
-        // The loader keeps zero points in −128..=127, so `x − z` lies in −255..=255.
-        let z = zero_in.clamp(-128, 127);
-        let at = |j: usize| ((first + j) / shape.out_w, (first + j) % shape.out_w);
-        let (oy, ox) = at(0);
-        patch::visit(shape, input, oy, ox, packed, |w, x| add_lane::<0, 0>(w, x, z));
-        if count > 1 {
-            let (oy, ox) = at(1);
-            patch::visit(shape, input, oy, ox, packed, |w, x| {
-                add_lane::<0, PAIR_SHIFT>(w, x, z)
-            });
-        }
-        if count > 2 {
-            let (oy, ox) = at(2);
-            patch::visit(shape, input, oy, ox, packed, |w, x| add_lane::<1, 0>(w, x, z));
-        }
-        if count > 3 {
-            let (oy, ox) = at(3);
-            patch::visit(shape, input, oy, ox, packed, |w, x| {
-                add_lane::<1, PAIR_SHIFT>(w, x, z)
-            });
-        }
+        pack_group(shape, padded, z, (first, count), packed);
         if count > 2 {
             let rows = layer.weights.chunks_exact(taps);
             for (channel, (weights, rq)) in rows.zip(layer.requant()).enumerate() {
@@ -252,7 +392,7 @@ pub(crate) fn conv(
 }
 
 /// A dense layer with requantisation and ReLU, as [`super::int8::dense`].
-pub(crate) fn dense(
+pub(crate) fn dense<const IN: usize>(
     shape: &LayerShape,
     layer: &Int8Layer<'_>,
     zero_in: i32,
@@ -263,9 +403,12 @@ pub(crate) fn dense(
 ) {
     let centred = centre(shape, zero_in, input, scratch);
     let rows = layer.weights.chunks_exact(2 * shape.in_channels);
-    for ((out, weights), rq) in output.chunks_exact_mut(2).zip(rows).zip(requant_pairs(layer)) {
-        let (w0, w1) = weights.split_at(shape.in_channels);
-        let sums = dot_pair_weights(centred, w0, w1);
+    for ((out, weights), rq) in output
+        .chunks_exact_mut(2)
+        .zip(rows)
+        .zip(requant_pairs(layer))
+    {
+        let sums = dot_pair_rows::<IN>(centred, weights);
         for ((o, sum), rq) in out.iter_mut().zip(sums).zip(rq) {
             let acc = rq.bias.wrapping_add(sum);
             *o = requantize_relu(acc, rq.multiplier, rq.shift, zero_out);
@@ -274,7 +417,7 @@ pub(crate) fn dense(
 }
 
 /// The last dense layer's int32 accumulators, as [`super::int8::dense_accumulators`].
-pub(crate) fn dense_accumulators<const N: usize>(
+pub(crate) fn dense_accumulators<const IN: usize, const N: usize>(
     shape: &LayerShape,
     layer: &Int8Layer<'_>,
     zero_in: i32,
@@ -286,9 +429,8 @@ pub(crate) fn dense_accumulators<const N: usize>(
     let rows = layer.weights.chunks_exact(2 * shape.in_channels);
     let bias = layer.bias.chunks_exact(8);
     for ((acc, weights), bias) in out.chunks_exact_mut(2).zip(rows).zip(bias) {
-        let (w0, w1) = weights.split_at(shape.in_channels);
         let (b0, b1) = bias.split_at(4);
-        let sums = dot_pair_weights(centred, w0, w1);
+        let sums = dot_pair_rows::<IN>(centred, weights);
         for ((a, sum), b) in acc.iter_mut().zip(sums).zip([le_i32(b0), le_i32(b1)]) {
             *a = b.wrapping_add(sum);
         }
@@ -320,10 +462,7 @@ mod tests {
     fn packed_products_equal_two_plain_products() {
         // (3 + 5·2^23) · (−7) = −21 + (−35)·2^23; (−255 − 255·2^23) · (−128) at the bounds.
         assert_eq!(split(i64::from(pack(3, 5)) * -7), (-21, -35));
-        assert_eq!(
-            split(i64::from(pack(-255, -255)) * -128),
-            (32_640, 32_640)
-        );
+        assert_eq!(split(i64::from(pack(-255, -255)) * -128), (32_640, 32_640));
     }
 
     #[test]
@@ -340,12 +479,17 @@ mod tests {
             [[255 * n, -255 * n], [-255 * 300, 255 * 300]]
         );
         // Bytes of one word, lowest first: 0x80 is −128, 0x7F is 127, 0xFF is −1.
-        assert_eq!([0, 1, 2, 3].map(|k| weight(0x01FF_7F80, k)), [-128, 127, -1, 1]);
-        let x = [255i16; 300];
-        let w1 = [127u8; 300];
         assert_eq!(
-            dot_pair_weights(&x, &w, &w1),
-            [-300 * 32_640, 300 * 32_385]
+            [0, 1, 2, 3].map(|k| weight(0x01FF_7F80, k)),
+            [-128, 127, -1, 1]
+        );
+        let x = [255i16; 300];
+        // Two rows of 256 inputs: −128 then 127, against x = 255.
+        let mut rows = [127u8; 512];
+        rows[..256].fill(0x80);
+        assert_eq!(
+            dot_pair_rows::<256>(&x[..256], &rows),
+            [-256 * 32_640, 256 * 32_385]
         );
     }
 }

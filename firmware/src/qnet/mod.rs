@@ -89,20 +89,28 @@ pub struct Arena {
     i8_a: [i8; I8_A_LEN],
     i8_b: [i8; I8_B_LEN],
     patch_i16: [i16; MAX_TAPS],
-    packed: [[i32; 2]; MAX_TAPS],
+    packed: [i32; 2 * MAX_TAPS],
+    padded: [i8; int8_m4::MAX_PADDED],
     wide: int8_wide::WideScratch,
     f32_a: [f32; F32_A_LEN],
     f32_b: [f32; F32_B_LEN],
     patch_f32: [f32; MAX_TAPS],
 }
 
-/// Size of an [`Arena`] in bytes: on 32-bit Arm 22 292 (int8 2100 + 1120, i16 patch 1792, the
-/// packed patches of four positions for [`Int8Kernel::PackedPairs`] 7168, f32 4480 + 2048, f32
-/// patch 3584); elsewhere 61 256, with the 38 964 bytes of [`Int8Kernel::Wide`]'s compacted
-/// convolution input and weights.
+/// Size of an [`Arena`] in bytes: on 32-bit Arm 26 996 (int8 2100 + 1120, i16 patch 1792; for
+/// [`Int8Kernel::PackedPairs`] the packed patches of four positions 7168 and the zero-padded
+/// input 4704; f32 4480 + 2048, f32 patch 3584); elsewhere 65 960, with the 38 964 bytes of
+/// [`Int8Kernel::Wide`]'s compacted convolution input and weights.
 pub const ARENA_BYTES: usize = core::mem::size_of::<Arena>();
 
-const _: () = assert!(ARENA_BYTES == if cfg!(target_arch = "arm") { 22_292 } else { 61_256 });
+const _: () = assert!(
+    ARENA_BYTES
+        == if cfg!(target_arch = "arm") {
+            26_996
+        } else {
+            65_960
+        }
+);
 
 /// Which kernels compute the int8 forward pass. All give the same bits (integer sums are exact
 /// in any order; `model/tests/forward_paths.rs` and the proptests check it); they differ in speed
@@ -114,9 +122,8 @@ pub enum Int8Kernel {
     /// Two MACs per 64-bit multiply-accumulate (`SMLAL`) on packed operands: the Cortex-M4F's
     /// kernels (`int8_m4.rs`).
     PackedPairs,
-    /// The reference dot products (which vectorise) on the input channels that are not all
-    /// zero, and all-zero 32-tap blocks of dense inputs skipped: the host's kernels
-    /// (`int8_wide.rs`).
+    /// The reference dot products (which vectorise) on the convolution input channels that are
+    /// not all zero: the host's kernels (`int8_wide.rs`).
     Wide,
 }
 
@@ -137,7 +144,8 @@ impl Arena {
             i8_a: [0; I8_A_LEN],
             i8_b: [0; I8_B_LEN],
             patch_i16: [0; MAX_TAPS],
-            packed: [[0; 2]; MAX_TAPS],
+            packed: [0; 2 * MAX_TAPS],
+            padded: [0; int8_m4::MAX_PADDED],
             wide: int8_wide::WideScratch::new(),
             f32_a: [0.0; F32_A_LEN],
             f32_b: [0.0; F32_B_LEN],
@@ -251,6 +259,7 @@ impl<'a> Plan<'a> {
             i8_b,
             patch_i16,
             packed,
+            padded,
             wide,
             ..
         } = arena;
@@ -270,14 +279,14 @@ impl<'a> Plan<'a> {
                     (zero_in, zero_out): (i32, i32),
                     input: &[i8],
                     patch: &mut [i16],
-                    packed: &mut [[i32; 2]],
+                    scratch: (&mut [i8], &mut [i32]),
                     wide: &mut int8_wide::WideScratch,
                     output: &mut [i8]| match kernel {
             Int8Kernel::Reference => {
                 int8::conv(shape, layer, zero_in, zero_out, input, patch, output)
             }
             Int8Kernel::PackedPairs => {
-                int8_m4::conv(shape, layer, zero_in, zero_out, input, packed, output)
+                int8_m4::conv(shape, layer, zero_in, zero_out, input, scratch, output)
             }
             Int8Kernel::Wide => {
                 int8_wide::conv(shape, layer, zero_in, zero_out, input, patch, wide, output)
@@ -290,7 +299,7 @@ impl<'a> Plan<'a> {
             (z0, z1),
             prefix(i8_a, CONV1.input_len()),
             patch_i16,
-            packed,
+            (padded.as_mut_slice(), packed.as_mut_slice()),
             wide,
             b1,
         );
@@ -301,7 +310,7 @@ impl<'a> Plan<'a> {
             (z1, z2),
             prefix(i8_b, CONV2.input_len()),
             patch_i16,
-            packed,
+            (padded.as_mut_slice(), packed.as_mut_slice()),
             wide,
             a2_out,
         );
@@ -312,7 +321,7 @@ impl<'a> Plan<'a> {
             (z2, z3),
             prefix(i8_a, CONV3.input_len()),
             patch_i16,
-            packed,
+            (padded.as_mut_slice(), packed.as_mut_slice()),
             wide,
             b3,
         );
@@ -321,19 +330,17 @@ impl<'a> Plan<'a> {
         match kernel {
             Int8Kernel::Reference => int8::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out),
             Int8Kernel::PackedPairs => {
-                int8_m4::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out)
+                int8_m4::dense::<{ FC1.in_channels }>(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out)
             }
-            Int8Kernel::Wide => int8_wide::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out),
+            Int8Kernel::Wide => int8::dense(&FC1, l4, z3, z4, fc1_in, patch_i16, a4_out),
         }
         let fc2_in = prefix(i8_a, FC2.input_len());
         let raw: [i32; ACTIONS] = match kernel {
-            Int8Kernel::Reference => {
-                int8::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16)
-            }
-            Int8Kernel::PackedPairs => {
-                int8_m4::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16)
-            }
-            Int8Kernel::Wide => int8_wide::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16),
+            Int8Kernel::Reference => int8::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16),
+            Int8Kernel::PackedPairs => int8_m4::dense_accumulators::<{ FC2.in_channels }, ACTIONS>(
+                &FC2, l5, z4, fc2_in, patch_i16,
+            ),
+            Int8Kernel::Wide => int8::dense_accumulators(&FC2, l5, z4, fc2_in, patch_i16),
         };
 
         let q = core::array::from_fn(|a| {
