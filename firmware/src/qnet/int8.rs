@@ -55,7 +55,7 @@ impl<'a> Int8Layer<'a> {
 
 /// `Σ p · w` of an im2col patch (`x − z_in`, |·| ≤ 255) and int8 weights stored as bytes.
 /// At most 896 taps of at most 255 · 128 keep the sum below 2^25.
-fn dot(patch: &[i16], weights: &[u8]) -> i32 {
+pub(crate) fn dot(patch: &[i16], weights: &[u8]) -> i32 {
     patch
         .iter()
         .zip(weights)

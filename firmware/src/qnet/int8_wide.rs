@@ -1,76 +1,77 @@
-//! The int8 kernels for hosts with wide vectors (x86-64 AVX2, aarch64 NEON): fixed-length dot
-//! products that the compiler vectorises, and blocks of zeros skipped.
+//! The int8 convolutions for hosts with wide vectors (x86-64 AVX2): conv1 as a sparse scatter
+//! over the nonzero taps of each patch, the other layers by the reference kernels (whose
+//! contiguous `i16 × i8` dot products the compiler vectorises into `vpmovsxbw` + `vpmaddwd`).
 //!
-//! Each output is still `bias + Σ w · (x − z_in)`, but summed over blocks of [`BLOCK`] = 32 taps:
-//! a `[i16; 32] · [i8; 32]` dot product of known length compiles to two `vpmovsxbw` and two
-//! 256-bit `vpmaddwd` (i16 pair products summed into i32 lanes) and one horizontal sum, with
-//! no loop. A block of the im2col patch (or dense input) that is all zeros, because the state's
-//! one-hot planes are mostly empty, the window has missing rows, the taps are padding or a ReLU
-//! clamped the activations, adds exactly 0 and is skipped: a bit mask per patch says which
-//! blocks to sum. Integer sums are exact in any order, so the bits are the reference kernels'.
+//! A state's 13 one-hot category planes hold one 1 per cell and tick between them, and missing
+//! ticks are all zero, so most of conv1's im2col patch is `x − z = 0`: a zero tap adds exactly 0
+//! to every output channel. For a patch with few nonzero taps, each nonzero tap `t` adds
+//! `p_t · w[·][t]` to all output channels at once, from conv1's weights transposed to
+//! `[tap][channel]` (16-bit, so `p · w`, at most 255 · 128 in magnitude, is an exact 16-bit
+//! product the compiler vectorises as `vpmullw`, widened and summed in i32). Integer sums are
+//! exact in any order, so the bits are the reference kernels'.
+//!
+//! The transposed weights live in the arena ([`WideScratch`]) with a copy of the weights they
+//! came from, compared byte for byte on every pass, so they are rebuilt when the arena meets
+//! another plan and can never be stale.
 
-use super::arch::{LayerKind, LayerShape, LAYERS};
+use super::arch::{LayerShape, CONV1};
 use super::int8::{self, Int8Layer};
+use super::patch;
+use super::requant::requantize_relu;
 
-/// Capacity of [`WideScratch`]'s input: the largest convolution input (conv1's 14 × 10 × 15).
-/// On 32-bit Arm (a Cortex-M's few kilobytes of RAM) it is 0, and these kernels then run every
-/// convolution on all its channels.
-const MAX_CONV_INPUT: usize = if cfg!(target_arch = "arm") {
+/// Output channels of the layers the scatter path takes (conv1's 32).
+const SCATTER_CHANNELS: usize = CONV1.out_channels;
+
+/// Capacity of [`WideScratch`]: conv1's weights. On 32-bit Arm (a Cortex-M's few kilobytes of
+/// RAM) it is 0, and every convolution takes the reference path.
+const SCATTER_WEIGHTS: usize = if cfg!(target_arch = "arm") {
     0
 } else {
-    max_conv(true)
-};
-/// Capacity of [`WideScratch`]'s weights: the largest convolution (conv3's 64 × 576), or 0 on
-/// 32-bit Arm.
-const MAX_CONV_WEIGHTS: usize = if cfg!(target_arch = "arm") {
-    0
-} else {
-    max_conv(false)
+    CONV1.weight_len()
 };
 
-const fn max_conv(input: bool) -> usize {
-    let mut best = 0;
-    let mut i = 0;
-    while i < LAYERS.len() {
-        #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
-        let shape = &LAYERS[i];
-        let len = if input {
-            shape.input_len()
-        } else {
-            shape.weight_len()
-        };
-        if matches!(shape.kind, LayerKind::Conv) && len > best {
-            best = len;
-        }
-        i += 1;
-    }
-    best
-}
-
-/// Scratch of the host convolutions: the input and weights restricted to the input channels
-/// that are not all zero.
+/// Scratch of the host convolutions: conv1's weights transposed to `[tap][channel]` as i16, and
+/// the bytes they were built from.
 pub(crate) struct WideScratch {
-    input: [i8; MAX_CONV_INPUT],
-    weights: [u8; MAX_CONV_WEIGHTS],
+    source: [u8; SCATTER_WEIGHTS],
+    transposed: [i16; SCATTER_WEIGHTS],
+    built: bool,
 }
 
 impl WideScratch {
     pub(crate) const fn new() -> Self {
         WideScratch {
-            input: [0; MAX_CONV_INPUT],
-            weights: [0; MAX_CONV_WEIGHTS],
+            source: [0; SCATTER_WEIGHTS],
+            transposed: [0; SCATTER_WEIGHTS],
+            built: false,
         }
+    }
+
+    /// The transposed weights of `layer` (`taps` rows of [`SCATTER_CHANNELS`]), rebuilt unless
+    /// they were built from exactly these bytes.
+    fn transposed(&mut self, layer: &Int8Layer<'_>, taps: usize) -> &[[i16; SCATTER_CHANNELS]] {
+        let weights = layer.weights;
+        if !(self.built && self.source.as_slice() == weights) {
+            self.source.copy_from_slice(weights);
+            let (rows, _) = self.transposed.as_chunks_mut::<SCATTER_CHANNELS>();
+            for (channel, w) in weights.chunks_exact(taps).enumerate() {
+                for (row, &w) in rows.iter_mut().zip(w) {
+                    if let Some(slot) = row.get_mut(channel) {
+                        *slot = i16::from(w as i8);
+                    }
+                }
+            }
+            self.built = true;
+        }
+        self.transposed.as_chunks::<SCATTER_CHANNELS>().0
     }
 }
 
 /// A convolution with requantisation and ReLU, as [`super::int8::conv`].
 ///
-/// An input channel whose values all equal the zero point (a Table I category absent from the
-/// whole window, a filter the ReLU clamped everywhere) adds exactly 0 to every output, so the
-/// convolution runs on the other channels only: their planes and every output channel's
-/// weights for them are copied once per layer into `scratch`, and the reference kernel runs on
-/// that smaller layer. With more than three quarters of the channels present it runs on the
-/// layer as it is.
+/// A layer of [`SCATTER_CHANNELS`] output channels whose weights fit the scratch (conv1) goes
+/// position by position: a patch with fewer nonzero taps than a quarter of its taps is
+/// scattered, the others take the reference dot products.
 #[allow(clippy::too_many_arguments)] // the reference kernel's arguments plus the scratch
 pub(crate) fn conv(
     shape: &LayerShape,
@@ -82,54 +83,44 @@ pub(crate) fn conv(
     scratch: &mut WideScratch,
     output: &mut [i8],
 ) {
-    let plane = shape.in_h * shape.in_w;
-    let z = zero_in.clamp(-128, 127) as i8;
-    let planes = input.chunks_exact(plane).take(shape.in_channels);
-    let present = planes.clone().filter(|p| p.iter().any(|&x| x != z)).count();
-    let kernel = shape.kernel_h * shape.kernel_w;
-    let compact = LayerShape {
-        in_channels: present,
-        ..*shape
-    };
-    let fits = compact.input_len() <= MAX_CONV_INPUT && compact.weight_len() <= MAX_CONV_WEIGHTS;
-    // No channel present (an all-zero input) takes the reference path: no special case there.
-    // Copying the weights costs about what a quarter of the channels' MACs do, so only fewer
-    // than three quarters of the channels present are worth it.
-    if 4 * present > 3 * shape.in_channels || present == 0 || !fits {
+    let taps = shape.taps();
+    let scatter = shape.out_channels == SCATTER_CHANNELS
+        && layer.weights.len() == SCATTER_WEIGHTS
+        && SCATTER_WEIGHTS == SCATTER_CHANNELS * taps;
+    if !scatter {
         return int8::conv(shape, layer, zero_in, zero_out, input, patch, output);
     }
-    let WideScratch { input: x, weights } = scratch;
-    let mut used = 0;
-    for (c, p) in planes.enumerate() {
-        if p.iter().all(|&v| v == z) {
-            continue;
-        }
-        if let Some(dst) = x.get_mut(used * plane..(used + 1) * plane) {
-            dst.copy_from_slice(p);
-        }
-        let rows = layer.weights.chunks_exact(shape.taps());
-        let compact_rows = weights.chunks_exact_mut(compact.taps());
-        for (row, compact_row) in rows.zip(compact_rows) {
-            let src = row.get(c * kernel..(c + 1) * kernel);
-            let dst = compact_row.get_mut(used * kernel..(used + 1) * kernel);
-            if let (Some(src), Some(dst)) = (src, dst) {
-                dst.copy_from_slice(src);
+    let transposed = scratch.transposed(layer, taps);
+    let plane_out = shape.out_h * shape.out_w;
+    let patch = patch.get_mut(..taps).unwrap_or_default();
+    // The loader keeps zero points in −128..=127, so `x − z` fits an i16.
+    let z = zero_in.clamp(-128, 127) as i16;
+    for oy in 0..shape.out_h {
+        for ox in 0..shape.out_w {
+            patch::fill(shape, input, oy, ox, patch, 0i16, |x: i8| i16::from(x) - z);
+            let position = oy * shape.out_w + ox;
+            let nonzero = patch.iter().filter(|&&p| p != 0).count();
+            let mut acc = [0i32; SCATTER_CHANNELS];
+            if 4 * nonzero < taps {
+                for (&p, row) in patch.iter().zip(transposed) {
+                    if p != 0 {
+                        // |p · w| ≤ 255 · 128 < 2^15: the 16-bit product is exact.
+                        for (a, &w) in acc.iter_mut().zip(row) {
+                            *a = a.wrapping_add(i32::from(p.wrapping_mul(w)));
+                        }
+                    }
+                }
+            } else {
+                let rows = layer.weights.chunks_exact(taps);
+                for (a, w) in acc.iter_mut().zip(rows) {
+                    *a = int8::dot(patch, w);
+                }
+            }
+            let outputs = output.iter_mut().skip(position).step_by(plane_out);
+            for ((out, a), rq) in outputs.zip(acc).zip(layer.requant()) {
+                let acc = rq.bias.wrapping_add(a);
+                *out = requantize_relu(acc, rq.multiplier, rq.shift, zero_out);
             }
         }
-        used += 1;
     }
-    let compact_layer = Int8Layer {
-        weights: weights.get(..compact.weight_len()).unwrap_or_default(),
-        ..*layer
-    };
-    let x = x.get(..compact.input_len()).unwrap_or_default();
-    int8::conv(
-        &compact,
-        &compact_layer,
-        zero_in,
-        zero_out,
-        x,
-        patch,
-        output,
-    );
 }

@@ -97,18 +97,18 @@ pub struct Arena {
     patch_f32: [f32; MAX_TAPS],
 }
 
-/// Size of an [`Arena`] in bytes: on 32-bit Arm 26 996 (int8 2100 + 1120, i16 patch 1792; for
+/// Size of an [`Arena`] in bytes: on 32-bit Arm 27 000 (int8 2100 + 1120, i16 patch 1792; for
 /// [`Int8Kernel::PackedPairs`] the packed patches of four positions 7168 and the zero-padded
-/// input 4704; f32 4480 + 2048, f32 patch 3584); elsewhere 65 960, with the 38 964 bytes of
-/// [`Int8Kernel::Wide`]'s compacted convolution input and weights.
+/// input 4704; f32 4480 + 2048, f32 patch 3584; padding); elsewhere 113 016, with the 86 017
+/// bytes of [`Int8Kernel::Wide`]'s transposed conv1 weights and the bytes they came from.
 pub const ARENA_BYTES: usize = core::mem::size_of::<Arena>();
 
 const _: () = assert!(
     ARENA_BYTES
         == if cfg!(target_arch = "arm") {
-            26_996
+            27_000
         } else {
-            65_960
+            113_016
         }
 );
 
@@ -122,8 +122,8 @@ pub enum Int8Kernel {
     /// Two MACs per 64-bit multiply-accumulate (`SMLAL`) on packed operands: the Cortex-M4F's
     /// kernels (`int8_m4.rs`).
     PackedPairs,
-    /// The reference dot products (which vectorise) on the convolution input channels that are
-    /// not all zero: the host's kernels (`int8_wide.rs`).
+    /// conv1 scattered over the nonzero taps of sparse patches, the rest by the reference dot
+    /// products (which vectorise): the host's kernels (`int8_wide.rs`).
     Wide,
 }
 
