@@ -14,7 +14,7 @@
 //! came from, compared byte for byte on every pass, so they are rebuilt when the arena meets
 //! another plan and can never be stale.
 
-use super::arch::{LayerShape, CONV1};
+use super::arch::{LayerShape, CONV1, MAX_TAPS};
 use super::int8::{self, Int8Layer};
 use super::patch;
 use super::requant::requantize_relu;
@@ -91,6 +91,8 @@ pub(crate) fn conv(
         return int8::conv(shape, layer, zero_in, zero_out, input, patch, output);
     }
     let transposed = scratch.transposed(layer, taps);
+    // Indices of the nonzero taps of one patch (taps ≤ 896 fit a u16).
+    let mut list = [0u16; MAX_TAPS];
     let plane_out = shape.out_h * shape.out_w;
     let patch = patch.get_mut(..taps).unwrap_or_default();
     // The loader keeps zero points in −128..=127, so `x − z` fits an i16.
@@ -99,15 +101,24 @@ pub(crate) fn conv(
         for ox in 0..shape.out_w {
             patch::fill(shape, input, oy, ox, patch, 0i16, |x: i8| i16::from(x) - z);
             let position = oy * shape.out_w + ox;
-            let nonzero = patch.iter().filter(|&&p| p != 0).count();
+            // The nonzero taps' indices, gathered without a branch per tap.
+            let mut nonzero = 0;
+            for (t, &p) in patch.iter().enumerate() {
+                if let Some(slot) = list.get_mut(nonzero) {
+                    *slot = t as u16;
+                }
+                nonzero += usize::from(p != 0);
+            }
             let mut acc = [0i32; SCATTER_CHANNELS];
             if 4 * nonzero < taps {
-                for (&p, row) in patch.iter().zip(transposed) {
-                    if p != 0 {
-                        // |p · w| ≤ 255 · 128 < 2^15: the 16-bit product is exact.
-                        for (a, &w) in acc.iter_mut().zip(row) {
-                            *a = a.wrapping_add(i32::from(p.wrapping_mul(w)));
-                        }
+                for &t in list.iter().take(nonzero) {
+                    let t = usize::from(t);
+                    let (Some(&p), Some(row)) = (patch.get(t), transposed.get(t)) else {
+                        continue;
+                    };
+                    // |p · w| ≤ 255 · 128 < 2^15: the 16-bit product is exact.
+                    for (a, &w) in acc.iter_mut().zip(row) {
+                        *a = a.wrapping_add(i32::from(p.wrapping_mul(w)));
                     }
                 }
             } else {
