@@ -40,14 +40,14 @@ const _: () = {
     while i < LAYERS.len() {
         #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
         let channels = LAYERS[i].out_channels;
-        assert!(channels % 2 == 0);
+        assert!(channels.is_multiple_of(2));
         #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
         let taps = LAYERS[i].taps();
-        assert!(taps % 4 == 0);
+        assert!(taps.is_multiple_of(4));
         // Dense layers are read in whole chunks ([`dot_pair_rows`]).
         #[allow(clippy::indexing_slicing)] // const evaluation: out of range is a build error
         let dense = matches!(LAYERS[i].kind, LayerKind::Dense);
-        assert!(!dense || taps % CHUNK == 0);
+        assert!(!dense || taps.is_multiple_of(CHUNK));
         i += 1;
     }
 };
