@@ -299,6 +299,37 @@ fn write_summary(plan: &Plan, rows: &[Row]) -> Result<()> {
         md.push('\n');
         json.push(serde_json::Value::Object(obj));
     }
+    // The learned policy's Transmit share per network-load level (is it more than thinning?).
+    md.push_str("\nTransmit share by network-load level ψ (vehicle-ticks that sent a CPM; mean over seeds, empty where a level never occurred):\n\n| protocol | vehicles | ψ 1 | ψ 2 | ψ 3 | ψ 4 | ψ 5 |\n|---|---|---|---|---|---|---|\n");
+    for row in rows
+        .iter()
+        .filter(|r| r.protocol == "drl" || r.protocol == "periodic")
+    {
+        let _ = write!(md, "| {} | {} |", row.protocol, row.vehicles);
+        for level in 0..5 {
+            let mut values = Vec::new();
+            for &seed in &plan.seeds {
+                let path = plan
+                    .out
+                    .join(format!("{}-{}-seed{seed}", row.protocol, row.vehicles))
+                    .join("metrics.json");
+                let json: serde_json::Value = std::fs::read_to_string(&path)
+                    .ok()
+                    .and_then(|t| serde_json::from_str(&t).ok())
+                    .unwrap_or_default();
+                if let Some(v) = json["transmit_share_by_psi"][level].as_f64() {
+                    values.push(v);
+                }
+            }
+            if values.is_empty() {
+                md.push_str(" |");
+            } else {
+                let mean = values.iter().sum::<f64>() / values.len() as f64;
+                let _ = write!(md, " {mean:.3} |");
+            }
+        }
+        md.push('\n');
+    }
     md.push_str("\nCharts: ");
     for n in &plan.densities {
         let _ = write!(md, "[{n} vehicles](town02-{n}.svg) ");

@@ -63,7 +63,7 @@ impl<'a> ProtocolFactory<'a> {
 
     pub(super) fn make(&self, station: u32) -> Brain<'a> {
         let protocol: Box<dyn Protocol + 'a> = match self {
-            ProtocolFactory::Learner(obu) => return Brain::Learner(Learner::new(*obu)),
+            ProtocolFactory::Learner(obu) => return Brain::Learner(Box::new(Learner::new(*obu))),
             ProtocolFactory::Random(config, seed) => {
                 Box::new(RandomShare::new(*config, *seed, station))
             }

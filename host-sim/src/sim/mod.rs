@@ -93,8 +93,8 @@ pub enum SimError {
 pub(crate) enum Brain<'a> {
     /// A protocol deciding on its own.
     Protocol(Box<dyn Protocol + 'a>),
-    /// The learner's action on the firmware's state.
-    Learner(Learner),
+    /// The learner's action on the firmware's state (boxed: the window is a few hundred bytes).
+    Learner(Box<Learner>),
 }
 
 impl Brain<'_> {
@@ -490,33 +490,25 @@ impl<'a> Back<'a> {
             .map(|((vehicle, ego), detections)| {
                 let objects: Vec<_> = detections.iter().map(|d| d.object).collect();
                 let psi = psi_level(obu, vehicle.received_bits);
-                let (cpm, observed) = match &mut vehicle.brain {
-                    Brain::Protocol(p) => {
-                        let view = ObuView {
-                            tick: t,
-                            own: own_bsm(ego, t),
-                            detections: &objects,
-                            received_bsms: &vehicle.bsms,
-                            received_cpms: &vehicle.cpms,
-                        };
-                        (p.decide(&view), None)
-                    }
+                let Vehicle {
+                    brain, bsms, cpms, ..
+                } = vehicle;
+                let view = ObuView {
+                    tick: t,
+                    own: own_bsm(ego, t),
+                    detections: &objects,
+                    received_bsms: bsms,
+                    received_cpms: cpms,
+                };
+                let (cpm, observed) = match brain {
+                    Brain::Protocol(p) => (p.decide(&view), None),
                     Brain::Learner(l) => {
-                        let view = ObuView {
-                            tick: t,
-                            own: own_bsm(ego, t),
-                            detections: &objects,
-                            received_bsms: &vehicle.bsms,
-                            received_cpms: &vehicle.cpms,
-                        };
                         let state = l.observe(&view);
-                        (
-                            None,
-                            Some(Observation {
-                                vehicle: ego.id,
-                                state,
-                            }),
-                        )
+                        let observation = Observation {
+                            vehicle: ego.id,
+                            state,
+                        };
+                        (None, Some(observation))
                     }
                 };
                 let d = Decided {
