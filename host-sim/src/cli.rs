@@ -43,6 +43,10 @@ pub enum Command {
     /// town02 runs, final weights, int8 blob and ONNX (needs a build with `--features train`).
     #[cfg(feature = "train")]
     Train(crate::train_cmd::TrainArgs),
+    /// Record the states the firmware builds for every connected vehicle while deciding with a
+    /// model blob (the `drl` protocol), as 160-byte compact states: calibration data for
+    /// `civs-model quantize`.
+    RecordStates(RecordArgs),
     /// Check that the firmware computes what was trained: tract-onnx runs the float ONNX on
     /// states recorded on town02, against the firmware's f32 and int8 paths; prints one table,
     /// fails when a bound fails (needs `--features train`).
@@ -185,6 +189,71 @@ pub struct PlotArgs {
     pub out: PathBuf,
 }
 
+/// `civs record-states`.
+#[derive(Debug, Clone, Args)]
+pub struct RecordArgs {
+    /// The model blob the vehicles decide with.
+    #[arg(long, value_name = "FILE")]
+    pub model: PathBuf,
+    /// Built-in map.
+    #[arg(long, default_value = "town01")]
+    pub map: String,
+    /// Densities, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "50,100,150,200")]
+    pub vehicles: Vec<u32>,
+    /// Simulated seconds per density.
+    #[arg(long, default_value_t = 20.0)]
+    pub seconds: f64,
+    /// Seed of the runs.
+    #[arg(long, default_value_t = 3001)]
+    pub seed: u64,
+    /// Keep this many states, spread evenly over the recording.
+    #[arg(long, default_value_t = 500)]
+    pub keep: usize,
+    /// Where to write them.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+fn record_states(args: &RecordArgs) -> anyhow::Result<()> {
+    use civs_model::env::{Environment as _, Episode};
+    let blob = std::fs::read(&args.model)
+        .with_context(|| format!("cannot read {}", args.model.display()))?;
+    let mut env = crate::env::SimEnvironment {
+        base: RunConfig::default(),
+        reward: crate::sim::RewardConfig::default(),
+    };
+    let mut recorder = crate::env::RecordingAgent::new(&blob)?;
+    for &vehicles in &args.vehicles {
+        let episode = Episode {
+            map: args.map.clone(),
+            vehicles,
+            seed: args.seed,
+            duration_s: args.seconds,
+        };
+        env.run_episode(&episode, &mut recorder, &mut |_, _| {})?;
+    }
+    let all = &recorder.states;
+    anyhow::ensure!(!all.is_empty(), "no vehicle-tick was recorded");
+    let step = (all.len() / args.keep.max(1)).max(1);
+    let kept: Vec<u8> = all
+        .iter()
+        .step_by(step)
+        .take(args.keep)
+        .flatten()
+        .copied()
+        .collect();
+    std::fs::write(&args.out, &kept)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    eprintln!(
+        "civs record-states: {} states recorded, {} kept in {}",
+        all.len(),
+        kept.len() / civs_firmware::window::COMPACT_LEN,
+        args.out.display()
+    );
+    Ok(())
+}
+
 /// Run the command line.
 pub fn main(cli: Cli) -> anyhow::Result<()> {
     if matches!(cli.command, Command::Simulate(_) | Command::Bench { .. }) {
@@ -207,6 +276,7 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
         #[cfg(feature = "train")]
         Command::Verify(args) => crate::train_cmd::verify_command(&args),
         Command::Hil(args) => crate::hil::main(&args),
+        Command::RecordStates(args) => record_states(&args),
         Command::Defaults => {
             print_out(&format!(
                 "{DEFAULTS_HEADER}{}",
