@@ -38,6 +38,10 @@ fn quick_training_writes_checkpoints_a_curve_and_a_model_the_firmware_and_tract_
         let blob = std::fs::read(out.path().join(format!("checkpoints/{k:03}/model.blob")))
             .expect("checkpoint blob");
         civs_firmware::qnet::Plan::from_blob(&blob).expect("the firmware loads the checkpoint");
+        let weights = std::fs::read(out.path().join(format!("checkpoints/{k:03}/weights.bin")))
+            .expect("checkpoint weights");
+        let model = civs_model::FloatModel::from_weights_bytes(&weights).expect("weights file");
+        assert_eq!(model.layers.len(), 5, "conv1-3, fc1, fc2");
     }
     // 2 episodes × 6 s × 50 vehicles = 6,000 transitions seen.
     let state =

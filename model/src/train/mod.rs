@@ -5,7 +5,8 @@
 //! - `learning_curve.csv` / `.json`: one row per checkpoint and held-out episode — training wall
 //!   time, gradient steps, transitions, ε, and the held-out run's detection ratio, PRR, objects
 //!   per vehicle per second and Transmit share, with the checkpoint's int8 blob in the firmware;
-//! - `checkpoints/NNN/model.blob` (int8, for the figures against training time) and
+//! - `checkpoints/NNN/model.blob` (int8, for the figures against training time),
+//!   `checkpoints/NNN/weights.bin` and `calibration.states` (any checkpoint can be shipped), and
 //!   `checkpoints/NNN/state.json`; `checkpoints/latest/weights.bin` + `state.json`: what a
 //!   resume starts from (written to a temporary name and renamed, so an interruption leaves the
 //!   last checkpoint whole);
@@ -258,9 +259,15 @@ fn checkpoint(
     let index = progress.checkpoints;
     let dir = out.join("checkpoints").join(format!("{index:03}"));
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let states = expand_all(&agent.replay().spread_states(plan.calibration_states))?;
-    let blob = crate::quantize(&agent.float_model(), &states)?.to_blob(false)?;
+    let compact = agent.replay().spread_states(plan.calibration_states);
+    let states = expand_all(&compact)?;
+    let model = agent.float_model();
+    let blob = crate::quantize(&model, &states)?.to_blob(false)?;
     write_atomic(&dir.join("model.blob"), &blob)?;
+    // Each checkpoint whole: a later one may be worse on held-out runs, and any can be shipped
+    // (`civs-model quantize --weights … --states …` gives its blob with the f32 section).
+    write_atomic(&dir.join("weights.bin"), &model.to_weights_bytes())?;
+    write_atomic(&dir.join("calibration.states"), &compact.concat())?;
     write_atomic(
         &dir.join("state.json"),
         serde_json::to_string_pretty(progress)?.as_bytes(),
