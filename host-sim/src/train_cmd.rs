@@ -219,11 +219,11 @@ pub fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
         reward: file.reward,
     };
     let initial = FloatModel::random(file.dqn.seed);
-    let total_ticks: u64 = plan
-        .episodes
-        .iter()
-        .map(|e| (e.duration_s * 10.0 + 1e-6).floor() as u64)
-        .sum();
+    // Each episode's ticks as the environment will run them.
+    let ticks_of: Vec<u64> = (plan.episodes.iter())
+        .map(|e| u64::from(env.config_of(e).ticks()))
+        .collect();
+    let total_ticks: u64 = ticks_of.iter().sum();
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
         indicatif::ProgressBar::hidden()
     } else {
@@ -238,12 +238,7 @@ pub fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
     );
     let started = Instant::now();
     let mut done_before = 0u64;
-    let mut episode_ticks = (usize::MAX, 0u64);
-    let ticks_of: Vec<u64> = plan
-        .episodes
-        .iter()
-        .map(|e| (e.duration_s * 10.0 + 1e-6).floor() as u64)
-        .collect();
+    let mut current = usize::MAX;
     let progress = train::train(
         &mut env,
         &file.dqn,
@@ -260,9 +255,9 @@ pub fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
                 epsilon,
                 ..
             } => {
-                if episode_ticks.0 != episode {
+                if current != episode {
                     done_before = ticks_of.iter().take(episode).sum();
-                    episode_ticks = (episode, 0);
+                    current = episode;
                 }
                 bar.set_position(done_before + u64::from(tick));
                 bar.set_message(format!(
