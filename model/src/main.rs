@@ -93,25 +93,20 @@ fn quantize_weights(
     out: &PathBuf,
     no_float: bool,
 ) -> anyhow::Result<()> {
-    use civs_firmware::window::{CompactState, StateWindow, COMPACT_LEN};
+    use civs_firmware::window::StateWindow;
     let bytes = std::fs::read(weights).with_context(|| format!("reading {}", weights.display()))?;
     let model = civs_model::FloatModel::from_weights_bytes(&bytes)
         .with_context(|| format!("{} is no weights file", weights.display()))?;
     let raw = std::fs::read(states).with_context(|| format!("reading {}", states.display()))?;
-    anyhow::ensure!(
-        !raw.is_empty() && raw.len() % COMPACT_LEN == 0,
-        "{}: {} bytes is not a whole number of {COMPACT_LEN}-byte compact states",
-        states.display(),
-        raw.len()
-    );
-    let mut tensors = Vec::with_capacity(raw.len() / COMPACT_LEN);
-    for (i, chunk) in raw.chunks_exact(COMPACT_LEN).enumerate() {
-        let mut state: CompactState = [0; COMPACT_LEN];
-        state.copy_from_slice(chunk);
-        let window = StateWindow::from_compact(&state)
-            .map_err(|e| anyhow::anyhow!("{} state {i}: {e}", states.display()))?;
+    let compact = civs_model::state::compact_states(&raw)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", states.display()))?;
+    anyhow::ensure!(!compact.is_empty(), "{}: no states", states.display());
+    let mut tensors = Vec::with_capacity(compact.len());
+    for state in &compact {
         let mut t = [0.0f32; civs_firmware::config::INPUT_LEN];
-        window.write_input(&mut t);
+        if let Ok(window) = StateWindow::from_compact(state) {
+            window.write_input(&mut t);
+        }
         tensors.push(t);
     }
     let blob = civs_model::quantize(&model, &tensors)

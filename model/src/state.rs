@@ -32,6 +32,30 @@ pub fn random_states(rng: &mut impl Rng, count: usize) -> Vec<[f32; INPUT_LEN]> 
     (0..count).map(|_| random_state(rng)).collect()
 }
 
+/// Compact states concatenated, as `civs train` writes `calibration.states` (160 bytes each): every
+/// state checked by the firmware's decoder. A length that is no whole number of states, or a
+/// state the firmware refuses, is an error naming the state.
+pub fn compact_states(bytes: &[u8]) -> Result<Vec<civs_firmware::window::CompactState>, String> {
+    use civs_firmware::window::{StateWindow, COMPACT_LEN};
+    if !bytes.len().is_multiple_of(COMPACT_LEN) {
+        return Err(format!(
+            "{} bytes is not a whole number of {COMPACT_LEN}-byte compact states",
+            bytes.len()
+        ));
+    }
+    bytes
+        .chunks_exact(COMPACT_LEN)
+        .enumerate()
+        .map(|(i, chunk)| {
+            let mut state = [0u8; COMPACT_LEN];
+            state.copy_from_slice(chunk);
+            StateWindow::from_compact(&state)
+                .map(|_| state)
+                .map_err(|e| format!("state {i}: {e}"))
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

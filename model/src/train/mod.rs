@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use civs_firmware::config::INPUT_LEN;
-use civs_firmware::window::{CompactState, COMPACT_LEN};
+use civs_firmware::window::CompactState;
 use serde::{Deserialize, Serialize};
 
 pub use agent::{DqnAgent, Stats};
@@ -137,15 +137,13 @@ pub fn train(
             .with_context(|| format!("{}/weights.bin", latest.display()))?;
         let curve = read_curve(out)?;
         // The replay buffer is not kept: the calibration states of the checkpoint stand in.
-        let saved = std::fs::read(latest.join("calibration.states")).unwrap_or_default();
-        let states: Vec<CompactState> = saved
-            .chunks_exact(COMPACT_LEN)
-            .map(|c| {
-                let mut s = [0u8; COMPACT_LEN];
-                s.copy_from_slice(c);
-                s
-            })
-            .collect();
+        // (Checkpoints of an older trainer have none.)
+        let path = latest.join("calibration.states");
+        let states = match std::fs::read(&path) {
+            Ok(bytes) => crate::state::compact_states(&bytes)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?,
+            Err(_) => Vec::new(),
+        };
         (progress, model, curve, states)
     } else {
         (Progress::default(), initial.clone(), Vec::new(), Vec::new())
