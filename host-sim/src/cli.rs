@@ -40,7 +40,7 @@ pub enum Command {
     /// as TOML (save it, edit it, pass it with `--config`).
     Defaults,
     /// Train the paper's DQN on the simulated world: checkpoints, learning curve on held-out
-    /// town02 runs, final weights, int8 blob and ONNX (needs a build with `--features train`).
+    /// runs (seeds training never used), final weights, int8 blob and ONNX (needs a build with `--features train`).
     #[cfg(feature = "train")]
     Train(crate::train_cmd::TrainArgs),
     /// Record the states the firmware builds for every connected vehicle while deciding with a

@@ -12,6 +12,7 @@ pub mod cli;
 pub mod config;
 pub mod env;
 pub mod hil;
+pub mod ids;
 pub mod map;
 pub mod metrics;
 pub mod plot;

@@ -46,11 +46,11 @@ pub struct DataPlan {
     pub duration_s: f64,
 }
 
-/// Held-out runs (another map, seeds the training never used).
+/// Held-out (validation) runs: seeds the training never used, on the training map or another.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HeldOut {
-    /// Map (`town02`).
+    /// Map (`model/train.toml`: `town01`, so that the test map `town02` stays unseen).
     pub map: String,
     /// Densities.
     pub densities: Vec<u32>,
@@ -347,6 +347,11 @@ pub fn verify_command(args: &VerifyArgs) -> anyhow::Result<()> {
         states.push(t);
     }
     let r = civs_model::verify::verify(&onnx, &blob, &states)?;
+    // The int8 network as a quantised ONNX graph, run by tract: written beside the blob.
+    let qonnx = args.model.join("model_int8.onnx");
+    let graph = civs_model::qonnx::quantised_onnx(&blob)?;
+    std::fs::write(&qonnx, &graph).with_context(|| format!("cannot write {}", qonnx.display()))?;
+    let qr = civs_model::verify::verify_quantised(&blob, &states)?;
     let verdict = |ok: bool| if ok { "pass" } else { "FAIL" };
     println!("civs verify: {} states recorded on town02 at 50/100/150/200 vehicles (seed {}), tract-onnx {}", r.states, args.seed, r.tract);
     println!("| check | bound | measured | verdict |");
@@ -376,10 +381,24 @@ pub fn verify_command(args: &VerifyArgs) -> anyhow::Result<()> {
         "| tract's Transmit share | (reported) | {:.3} | - |",
         r.transmit_share
     );
+    println!(
+        "| quantised ONNX ({}) by tract: states with fc2's int32 accumulators equal to the firmware's | all | {} of {} (max difference {} steps, {:.2e} of the Q range) | {} |",
+        qonnx.display(),
+        qr.raw_exact,
+        qr.states,
+        qr.raw_max_abs_diff,
+        qr.q_max_rel_diff,
+        verdict(qr.passes())
+    );
+    println!(
+        "| quantised ONNX decides as the firmware's int8 path | (reported) | {:.4} | - |",
+        qr.decision_agreement
+    );
     if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&r)?)
+        let both = serde_json::json!({ "float": &r, "quantised_onnx": &qr });
+        std::fs::write(path, serde_json::to_string_pretty(&both)?)
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    anyhow::ensure!(r.passes(), "a bound failed (table above)");
+    anyhow::ensure!(r.passes() && qr.passes(), "a bound failed (table above)");
     Ok(())
 }

@@ -80,6 +80,14 @@ fn quick_training_writes_checkpoints_a_curve_and_a_model_the_firmware_and_tract_
         blob,
         std::fs::read(out.path().join("model.blob")).expect("model.blob")
     );
+    // The quantised ONNX check sees a wrong graph: another network's integers differ.
+    let other = civs_model::random_blob(7, 100, false).expect("random blob");
+    let graph = civs_model::qonnx::quantised_onnx(&other).expect("graph");
+    let wrong = civs_model::verify::compare_quantised(&graph, &blob, &states).expect("tract");
+    assert!(wrong.raw_exact < states.len(), "{wrong:?}");
+    let graph = civs_model::qonnx::quantised_onnx(&blob).expect("graph");
+    let right = civs_model::verify::compare_quantised(&graph, &blob, &states).expect("tract");
+    assert_eq!(right.raw_exact, states.len());
 
     // Resuming a finished run trains nothing more and keeps its results.
     let status = civs()
@@ -106,7 +114,11 @@ fn quick_training_writes_checkpoints_a_curve_and_a_model_the_firmware_and_tract_
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).expect("report")).expect("json");
     // 0.5 s = 5 ticks at 50 + 100 + 150 + 200 vehicles.
-    assert_eq!(report["states"], 2500);
+    assert_eq!(report["float"]["states"], 2500);
+    // tract, running the int8 network as a quantised ONNX graph, computes the firmware's
+    // integers on every one of them (the file is written beside the blob).
+    assert_eq!(report["quantised_onnx"]["raw_exact"], 2500);
+    assert!(out.path().join("model_int8.onnx").is_file());
 }
 
 #[test]

@@ -7,11 +7,14 @@
 //!
 //! The environment contract between the simulator and the learner is [`env`]; with the `train`
 //! feature, [`train`] holds the Double-DQN trainer (burn) and the ONNX export, and with `verify`,
-//! [`verify`] checks the firmware against tract-onnx.
+//! [`verify`] checks the firmware against tract-onnx, on the float ONNX and on the int8 network as
+//! a quantised ONNX graph ([`qonnx`]).
 
 pub mod blob;
 pub mod env;
 pub mod network;
+#[cfg(feature = "verify")]
+pub mod qonnx;
 pub mod quantize;
 pub mod state;
 #[cfg(feature = "train")]

@@ -148,3 +148,99 @@ pub fn verify(onnx: &Path, blob: &[u8], states: &[[f32; INPUT_LEN]]) -> anyhow::
     r.int8_mean_rel_error = sum / (2.0 * n);
     Ok(r)
 }
+
+/// The quantised-ONNX check's figures: tract running [`crate::qonnx`]'s graph of the blob
+/// against the firmware's int8 path, on the same states.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct QuantisedReport {
+    /// States checked.
+    pub states: usize,
+    /// States whose two int32 accumulators (fc2's `raw`) tract and the firmware agree on exactly.
+    pub raw_exact: usize,
+    /// Largest |raw_tract − raw_firmware| over all states and both actions, in fc2's
+    /// accumulator steps (one step = `s₄ · s_w`).
+    pub raw_max_abs_diff: i64,
+    /// The same in units of the Q range of the firmware's Q-values over the states.
+    pub q_max_rel_diff: f64,
+    /// States where tract's integers decide as the firmware's.
+    pub decision_agreement: f64,
+}
+
+impl QuantisedReport {
+    /// The bound `civs verify` enforces: the same integers on every state.
+    pub fn passes(&self) -> bool {
+        self.states > 0 && self.raw_exact == self.states
+    }
+}
+
+/// Load a quantised ONNX graph (bytes) with tract.
+pub fn load_bytes(onnx: &[u8]) -> anyhow::Result<Runnable> {
+    tract_onnx::onnx()
+        .model_for_read(&mut &onnx[..])
+        .and_then(|m| m.into_optimized())
+        .and_then(|m| m.into_runnable())
+        .map_err(|e| anyhow::anyhow!("tract cannot load the quantised ONNX: {e:?}"))
+}
+
+/// tract's `raw` accumulators of one state through the quantised graph.
+pub fn tract_raw(model: &Runnable, state: &[f32; INPUT_LEN]) -> anyhow::Result<[i32; 2]> {
+    let input = tract_ndarray::Array4::from_shape_vec((1, PLANES, WINDOW, CELLS), state.to_vec())
+        .context("state shape")?;
+    let out = model
+        .run(tvec!(Tensor::from(input).into()))
+        .map_err(|e| anyhow::anyhow!("tract failed on the quantised ONNX: {e:?}"))?;
+    let raw = out.first().context("the quantised ONNX has no output")?;
+    let view = raw
+        .to_plain_array_view::<i32>()
+        .map_err(|e| anyhow::anyhow!("the quantised ONNX's raw output is not int32: {e:?}"))?;
+    let v: Vec<i32> = view.iter().copied().collect();
+    anyhow::ensure!(v.len() == 2, "raw has {} values, not 2", v.len());
+    Ok([v[0], v[1]])
+}
+
+/// Run the quantised graph of `blob` through tract on `states` against the firmware's int8 path.
+pub fn verify_quantised(
+    blob: &[u8],
+    states: &[[f32; INPUT_LEN]],
+) -> anyhow::Result<QuantisedReport> {
+    compare_quantised(&crate::qonnx::quantised_onnx(blob)?, blob, states)
+}
+
+/// tract running the quantised ONNX `graph` (bytes) against the firmware's int8 path on `blob`.
+pub fn compare_quantised(
+    graph: &[u8],
+    blob: &[u8],
+    states: &[[f32; INPUT_LEN]],
+) -> anyhow::Result<QuantisedReport> {
+    let model = load_bytes(graph)?;
+    let plan =
+        Plan::from_blob(blob).map_err(|e| anyhow::anyhow!("the firmware refuses the blob: {e}"))?;
+    let mut arena = Arena::new();
+    let mut r = QuantisedReport {
+        states: states.len(),
+        ..QuantisedReport::default()
+    };
+    let (mut agree, mut q_lo, mut q_hi, mut max_q_diff) =
+        (0usize, f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+    for state in states {
+        let fw = plan.forward_i8(state, &mut arena);
+        let t = tract_raw(&model, state)?;
+        r.raw_exact += usize::from(t == fw.raw);
+        agree += usize::from((t[0] > t[1]) == (fw.raw[0] > fw.raw[1]));
+        for k in 0..2 {
+            let d = (i64::from(t[k]) - i64::from(fw.raw[k])).abs();
+            r.raw_max_abs_diff = r.raw_max_abs_diff.max(d);
+            // One accumulator step in real units: q / raw (the same factor for both actions).
+            if fw.raw[k] != 0 {
+                let step = f64::from(fw.q[k]) / f64::from(fw.raw[k]);
+                max_q_diff = max_q_diff.max(d as f64 * step.abs());
+            }
+            q_lo = q_lo.min(f64::from(fw.q[k]));
+            q_hi = q_hi.max(f64::from(fw.q[k]));
+        }
+    }
+    let range = if q_hi > q_lo { q_hi - q_lo } else { 1.0 };
+    r.q_max_rel_diff = max_q_diff / range;
+    r.decision_agreement = agree as f64 / states.len().max(1) as f64;
+    Ok(r)
+}

@@ -32,7 +32,7 @@ use std::hint::select_unpredictable;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::ids::{IdMap, IdSet};
+use crate::ids::{IdMap, IdSet};
 use crate::world::Point;
 use neighbours::Neighbourhood;
 

@@ -7,7 +7,7 @@
 //! therefore names the same agent at every tick of the window, and the rows of different ticks
 //! can be OR-ed as they are.
 
-use super::ids::IdMap;
+use crate::ids::IdMap;
 
 /// "No slot" / "no row".
 pub(super) const NONE: u32 = u32::MAX;

@@ -38,7 +38,6 @@
 //! receiver's knowledge from tick t on (age 0); the protocols see it when they decide in t + 1.
 
 mod history;
-pub mod ids;
 mod summary;
 
 use std::collections::VecDeque;
@@ -48,8 +47,8 @@ use serde::{Deserialize, Serialize};
 
 pub use summary::{AgeOfInformation, DistanceBin, MetricsSummary};
 
+use crate::ids::IdIndex;
 use history::{or_into, set_bit, Slots, TickHistory};
-use ids::IdIndex;
 
 use crate::channel::Delivery;
 use crate::world::{Agent, AgentKind};

@@ -34,7 +34,7 @@ use rayon::prelude::*;
 
 use crate::channel::{Channel, MessageKind, Station, TickOutcome, Transmission};
 use crate::config::RunConfig;
-use crate::metrics::ids::{IdMap, IdSet};
+use crate::ids::{IdMap, IdSet};
 use crate::metrics::{MessageReceptions, Metrics, SentCpm, TickInput, TickRow, VehicleTick};
 use crate::protocols::learner::Learner;
 use crate::protocols::{ObuView, Protocol, ProtocolError};

@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::channel::TickOutcome;
-use crate::metrics::ids::IdMap;
+use crate::ids::IdMap;
 use crate::metrics::VehicleTick;
 
 use super::Outgoing;
