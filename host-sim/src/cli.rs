@@ -143,7 +143,35 @@ impl RunArgs {
         // The density is `vehicles`; the traffic model's own count follows it.
         c.traffic_model.connected = c.vehicles;
         c.validate()?;
+        for warning in self.unused_flags(&c).into_iter().chain(c.clear_unused()) {
+            eprintln!("warning: {warning}");
+        }
         Ok(c)
+    }
+
+    /// Warnings for the flags given that `config` has no use for and that stay in it (their
+    /// keys are not optional): `--map` with a SUMO network, `--vehicles` with routes or a trace.
+    fn unused_flags(&self, config: &RunConfig) -> Vec<String> {
+        let traffic = config.traffic.name();
+        let mut warnings = Vec::new();
+        if let (Some(map), false) = (&self.map, config.traffic == TrafficKind::Builtin) {
+            warnings.push(format!(
+                "--map {map} is not used with --traffic {traffic}: the network (--net) brings \
+                 the roads"
+            ));
+        }
+        let brought_by = match config.traffic {
+            TrafficKind::Builtin => None,
+            TrafficKind::Sumo => config.routes.as_ref().map(|_| "the routes (--routes)"),
+            TrafficKind::Fcd => Some("the trace (--fcd)"),
+        };
+        if let (Some(n), Some(source)) = (self.vehicles, brought_by) {
+            warnings.push(format!(
+                "--vehicles {n} is not used with --traffic {traffic}: {source} bring the \
+                 vehicles; metrics.json's `vehicles` counts those simulated"
+            ));
+        }
+        warnings
     }
 }
 
@@ -217,8 +245,7 @@ pub struct RecordArgs {
 
 fn record_states(args: &RecordArgs) -> anyhow::Result<()> {
     use civs_model::env::{Environment as _, Episode};
-    let blob = std::fs::read(&args.model)
-        .with_context(|| format!("cannot read {}", args.model.display()))?;
+    let blob = civs_model::blob_file::read_blob_file(&args.model)?;
     let mut env = crate::env::SimEnvironment {
         base: RunConfig::default(),
         reward: crate::sim::RewardConfig::default(),
@@ -315,20 +342,10 @@ fn progress_bar(total: u32, quiet: bool) -> indicatif::ProgressBar {
 fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     let config = args.run.resolve()?;
     let metrics_path = args.out.join("metrics.json");
-    // Stale outputs of an earlier run must not pass for this run's if this one fails.
-    for name in ["metrics.json", "ticks.csv", "config.toml", sim::SUMO_LOG] {
-        let path = args.out.join(name);
-        if path.exists() {
-            std::fs::remove_file(&path)
-                .with_context(|| format!("cannot remove the old {}", path.display()))?;
-        }
-    }
-    if config.traffic == TrafficKind::Sumo {
-        // For sumo.log, written while SUMO runs.
-        std::fs::create_dir_all(&args.out)
-            .with_context(|| format!("cannot create {}", args.out.display()))?;
-    }
-    let world = sim::build_world_at(&config, Some(&args.out))?;
+    // Locked for the whole run (sumo.log is written while SUMO runs); an earlier run's outputs
+    // are removed, so they cannot pass for this run's if this one fails.
+    let out = sim::OutputDir::claim(&args.out)?;
+    let world = sim::build_world_at(&config, Some(out.path()))?;
     for w in &world.warnings {
         eprintln!("warning: {w}");
     }
@@ -337,7 +354,7 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         bar.set_position(u64::from(done))
     })?;
     bar.finish_and_clear();
-    sim::write_outputs(&args.out, &config, &result.rows, &result.report)?;
+    out.write(&config, &result.rows, &result.report)?;
     if result.report.ended_early {
         // Written as complete for the time that was simulated, but say so: a trace shorter than
         // --duration is easy to miss in metrics.json alone.

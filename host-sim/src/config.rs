@@ -237,11 +237,35 @@ fn invalid(key: &str, value: impl ToString, allowed: impl ToString) -> ConfigErr
 
 impl RunConfig {
     /// Parse a configuration from TOML text; `origin` names it in messages.
+    ///
+    /// `[traffic_model] connected` is refused unless it equals `vehicles` (as in the
+    /// `config.toml` of runs before it was left out): the density is `vehicles`, and a different
+    /// `connected` would be silently replaced by it.
     pub fn from_toml(text: &str, origin: &Path) -> Result<Self, ConfigError> {
-        toml::from_str(text).map_err(|e| ConfigError::Parse {
+        let parse_error = |e: toml::de::Error| ConfigError::Parse {
             path: origin.to_path_buf(),
             message: e.to_string(),
-        })
+        };
+        let config: RunConfig = toml::from_str(text).map_err(parse_error)?;
+        let table: toml::Table = toml::from_str(text).map_err(parse_error)?;
+        let connected = table
+            .get("traffic_model")
+            .and_then(|t| t.get("connected"))
+            .and_then(toml::Value::as_integer);
+        if let Some(connected) = connected {
+            if usize::try_from(connected).ok() != Some(config.vehicles) {
+                return Err(ConfigError::Parse {
+                    path: origin.to_path_buf(),
+                    message: format!(
+                        "traffic_model.connected = {connected} is not used: the number of \
+                         connected vehicles is the key `vehicles` (here {}); set vehicles = \
+                         {connected} (or --vehicles) instead and leave out connected",
+                        config.vehicles
+                    ),
+                });
+            }
+        }
+        Ok(config)
     }
 
     /// Read and parse a configuration file.
@@ -256,6 +280,114 @@ impl RunConfig {
     /// The configuration as TOML, re-readable with [`RunConfig::from_toml`].
     pub fn to_toml(&self) -> Result<String, ConfigError> {
         toml::to_string(self).map_err(|e| ConfigError::Serialise(e.to_string()))
+    }
+
+    /// Leave out the keys the chosen traffic and protocol do not use, so that `config.toml`
+    /// does not claim them; one warning for each, naming the key and what would use it. Sections
+    /// (`[etsi]`, `[random]`, `[novelty]`, `[traffic_model]`) are always written whole, for a
+    /// rerun with another protocol, but one set to other than its defaults that this run does
+    /// not use gets a warning too.
+    pub fn clear_unused(&mut self) -> Vec<String> {
+        let mut warnings = Vec::new();
+        let traffic = self.traffic.name();
+        let mut clear = |key: &str, slot: &mut Option<PathBuf>, used_by: &str| {
+            if let Some(path) = slot.take() {
+                warnings.push(format!(
+                    "{key} = {} is not used with traffic = {traffic} (only {used_by}); it is left \
+                     out of config.toml",
+                    path.display()
+                ));
+            }
+        };
+        match self.traffic {
+            TrafficKind::Builtin => {
+                clear("net", &mut self.net, "traffic = sumo or fcd read a network");
+                clear(
+                    "additional",
+                    &mut self.additional,
+                    "traffic = sumo or fcd read SUMO polygons",
+                );
+                clear(
+                    "routes",
+                    &mut self.routes,
+                    "traffic = sumo or fcd read SUMO routes",
+                );
+                clear("fcd", &mut self.fcd, "traffic = fcd replays a trace");
+            }
+            TrafficKind::Sumo => clear("fcd", &mut self.fcd, "traffic = fcd replays a trace"),
+            TrafficKind::Fcd => {}
+        }
+        if self.traffic != TrafficKind::Sumo && !self.sumo_args.is_empty() {
+            warnings.push(format!(
+                "sumo_args = {:?} are not used with traffic = {traffic} (only traffic = sumo \
+                 starts SUMO); they are left out of config.toml",
+                self.sumo_args
+            ));
+            self.sumo_args.clear();
+        }
+        let protocol = self.protocol.name();
+        if self.protocol != ProtocolKind::Drl {
+            if let Some(model) = self.model.take() {
+                warnings.push(format!(
+                    "model = {} is not used by protocol = {protocol} (only drl decides with a \
+                     model blob); it is left out of config.toml",
+                    model.display()
+                ));
+            }
+        }
+        let etsi_protocol = matches!(
+            self.protocol,
+            ProtocolKind::Etsi | ProtocolKind::EtsiLookahead | ProtocolKind::EtsiDcc
+        );
+        let sections = [
+            (
+                "[etsi]",
+                self.etsi != EtsiConfig::default() && !etsi_protocol,
+                "etsi, etsi-lookahead and etsi-dcc",
+            ),
+            (
+                "[random]",
+                self.random != RandomConfig::default() && self.protocol != ProtocolKind::Random,
+                "random",
+            ),
+            (
+                "[novelty]",
+                self.novelty != NoveltyConfig::default() && self.protocol != ProtocolKind::Novelty,
+                "novelty",
+            ),
+        ];
+        for (section, unused, users) in sections {
+            if unused {
+                warnings.push(format!(
+                    "{section} differs from its defaults but protocol = {protocol} does not use \
+                     it (only {users} do)"
+                ));
+            }
+        }
+        let generated = match self.traffic {
+            TrafficKind::Builtin => true,
+            TrafficKind::Sumo => self.routes.is_none(),
+            TrafficKind::Fcd => false,
+        };
+        let mut model = self.traffic_model.clone();
+        model.connected = TrafficConfig::default().connected;
+        if !generated && model != TrafficConfig::default() {
+            warnings.push(format!(
+                "[traffic_model] differs from its defaults but is not used with traffic = \
+                 {traffic}{} (the road users come from {})",
+                if self.traffic == TrafficKind::Sumo {
+                    " and routes"
+                } else {
+                    ""
+                },
+                if self.traffic == TrafficKind::Sumo {
+                    "the routes"
+                } else {
+                    "the trace"
+                }
+            ));
+        }
+        warnings
     }
 
     /// Ticks of 100 ms the run simulates.

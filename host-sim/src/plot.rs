@@ -2,7 +2,9 @@
 //!
 //! Reads each run directory's `metrics.json`; draws one bar panel per headline metric (a bar per
 //! run) and a line chart of the packet reception ratio per 50 m distance bin (a line per run).
-//! SVG or PNG by the output file's extension.
+//! SVG or PNG by the output file's extension. A metric a run has no value for (`null` in its
+//! `metrics.json`: nothing to measure it on) gets no bar but an "n/a" label, so it cannot pass for
+//! a measured 0. The title names what the runs share and lists what differs.
 
 use std::path::{Path, PathBuf};
 
@@ -19,8 +21,8 @@ pub struct PlottedRun {
     pub protocol: String,
     /// Map name.
     pub map: String,
-    /// Connected vehicles.
-    pub vehicles: usize,
+    /// Connected vehicles (simulated, in runs that also record `vehicles_configured`).
+    pub vehicles: u64,
     /// Detection ratio.
     pub detection_ratio: Option<f64>,
     /// CPM packet reception ratio.
@@ -76,6 +78,34 @@ fn labels(runs: &[(PathBuf, PlottedRun)]) -> Vec<String> {
         .collect()
 }
 
+/// The distinct values of `field` over the runs, in first-appearance order.
+fn distinct<T: PartialEq + ToString>(
+    runs: &[(PathBuf, PlottedRun)],
+    field: fn(&PlottedRun) -> T,
+) -> Vec<String> {
+    let mut seen: Vec<T> = Vec::new();
+    for (_, run) in runs {
+        let value = field(run);
+        if !seen.contains(&value) {
+            seen.push(value);
+        }
+    }
+    seen.iter().map(ToString::to_string).collect()
+}
+
+/// The chart's title: the map and the number of connected vehicles the runs share, or each
+/// value when they differ (`town01 / town02`).
+pub fn title(runs: &[(PathBuf, PlottedRun)]) -> String {
+    let maps = distinct(runs, |r| r.map.clone()).join(" / ");
+    let vehicles = distinct(runs, |r| r.vehicles).join(" / ");
+    format!("CIVS — {maps}, {vehicles} connected vehicles")
+}
+
+/// The label above a bar: the value to three decimals, or "n/a" for a metric without a value.
+pub fn bar_label(value: Option<f64>) -> String {
+    value.map_or_else(|| "n/a".into(), |v| format!("{v:.3}"))
+}
+
 const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
@@ -121,11 +151,7 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let first = &runs[0].1;
-    let title = format!(
-        "CIVS — {} , {} connected vehicles",
-        first.map, first.vehicles
-    );
+    let title = title(runs);
     let root = root
         .titled(&title, ("sans-serif", 24))
         .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -142,7 +168,7 @@ where
         ("channel load λs/(γτ)", |r| r.channel_load),
     ];
     for (panel, (name, get)) in panels.iter().zip(metrics) {
-        let values: Vec<f64> = runs.iter().map(|(_, r)| get(r).unwrap_or(0.0)).collect();
+        let values: Vec<Option<f64>> = runs.iter().map(|(_, r)| get(r)).collect();
         bars(panel, name, &names, &values).map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     prr_lines(&bottom, &names, runs).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -154,9 +180,9 @@ fn bars<DB: DrawingBackend>(
     area: &Panel<'_, DB>,
     title: &str,
     names: &[String],
-    values: &[f64],
+    values: &[Option<f64>],
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    let top = values.iter().copied().fold(0.0, f64::max);
+    let top = values.iter().flatten().copied().fold(0.0, f64::max);
     let y_max = if top > 0.0 { top * 1.15 } else { 1.0 };
     // A segmented range `0..last` has the segments 0, 1, …, last: one per run (a lone run gets
     // an empty neighbour; a range `0..0` would have no width).
@@ -175,18 +201,22 @@ fn bars<DB: DrawingBackend>(
             _ => String::new(),
         })
         .draw()?;
-    for (i, &v) in values.iter().enumerate() {
+    for (i, &value) in values.iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
         let i = i as u32;
-        chart.draw_series(std::iter::once(Rectangle::new(
-            [
-                (SegmentValue::Exact(i), 0.0),
-                (SegmentValue::Exact(i + 1), v),
-            ],
-            color.filled(),
-        )))?;
+        if let Some(v) = value {
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [
+                    (SegmentValue::Exact(i), 0.0),
+                    (SegmentValue::Exact(i + 1), v),
+                ],
+                color.filled(),
+            )))?;
+        }
+        // No value: no bar, and the label on the axis says so.
+        let v = value.unwrap_or(0.0);
         chart.draw_series(std::iter::once(Text::new(
-            format!("{v:.3}"),
+            bar_label(value),
             (SegmentValue::CenterOf(i), v + y_max * 0.01),
             TextStyle::from(("sans-serif", 12).into_font())
                 .pos(Pos::new(HPos::Center, VPos::Bottom)),
@@ -238,4 +268,45 @@ fn prr_lines<DB: DrawingBackend>(
         .border_style(BLACK)
         .draw()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(map: &str, vehicles: u64) -> (PathBuf, PlottedRun) {
+        (
+            PathBuf::from(format!("runs/{map}-{vehicles}")),
+            PlottedRun {
+                protocol: "periodic".into(),
+                map: map.into(),
+                vehicles,
+                detection_ratio: None,
+                packet_reception_ratio: None,
+                ear: None,
+                objects_per_vehicle_per_s: None,
+                cpms_per_vehicle_per_s: None,
+                channel_load: None,
+                prr_by_distance: Vec::new(),
+            },
+        )
+    }
+
+    #[test]
+    fn the_title_names_what_the_runs_share_and_lists_what_differs() {
+        let same = [run("town02", 200), run("town02", 200)];
+        assert_eq!(title(&same), "CIVS — town02, 200 connected vehicles");
+        let mixed = [run("town02", 50), run("town01", 200), run("town02", 200)];
+        assert_eq!(
+            title(&mixed),
+            "CIVS — town02 / town01, 50 / 200 connected vehicles"
+        );
+    }
+
+    #[test]
+    fn a_missing_value_is_labelled_n_a_and_a_real_zero_keeps_its_number() {
+        assert_eq!(bar_label(None), "n/a");
+        assert_eq!(bar_label(Some(0.0)), "0.000");
+        assert_eq!(bar_label(Some(0.8125)), "0.812");
+    }
 }

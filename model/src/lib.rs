@@ -3,13 +3,15 @@
 //! The paper's Q-network (Aoki, Higuchi, Altintas, IEEE IV 2020) on the host, in the firmware's
 //! layouts: a float model with seeded random initialisation and a plain reference forward pass
 //! ([`network`]), random valid input states ([`state`]), post-training int8 quantisation in the
-//! firmware's convention ([`mod@quantize`]) and the writer of the firmware's model blob ([`blob`]).
+//! firmware's convention ([`mod@quantize`]), the writer of the firmware's model blob ([`blob`])
+//! and its bounded file reader ([`blob_file`]).
 //!
 //! The environment contract between the simulator and the learner is [`env`]; with the `train`
 //! feature, [`train`] holds the Double-DQN trainer (burn) and the ONNX export, and with `verify`,
 //! [`verify`] checks the firmware against tract-onnx.
 
 pub mod blob;
+pub mod blob_file;
 pub mod env;
 pub mod network;
 pub mod quantize;

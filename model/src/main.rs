@@ -124,7 +124,7 @@ fn quantize_weights(
 }
 
 fn inspect(path: &PathBuf) -> anyhow::Result<ExitCode> {
-    let blob = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let blob = civs_model::blob_file::read_blob_file(path)?;
     let plan = match Plan::from_blob(&blob) {
         Ok(plan) => plan,
         Err(e) => {

@@ -51,13 +51,8 @@ struct Args {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let blob = std::fs::read(&args.model).with_context(|| {
-        format!(
-            "{}: cannot read model blob {}",
-            args.name,
-            args.model.display()
-        )
-    })?;
+    let blob = civs_model::blob_file::read_blob_file(&args.model)
+        .with_context(|| format!("{}: no model blob", args.name))?;
     let mut decision = Decision::from_blob(ObuConfig::PAPER, &blob)
         .with_context(|| format!("{}: model blob {} refused", args.name, args.model.display()))?;
     decision.set_float_check(args.float_check);

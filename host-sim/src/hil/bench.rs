@@ -187,11 +187,7 @@ pub struct UdpBench {
 /// Run the benchmark.
 pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
     let (blob, path, _temp) = match &a.model {
-        Some(p) => (
-            std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?,
-            p.clone(),
-            None,
-        ),
+        Some(p) => (civs_model::blob_file::read_blob_file(p)?, p.clone(), None),
         None => {
             let blob = civs_model::random_blob(1, 16, true)?;
             let p =

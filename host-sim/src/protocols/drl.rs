@@ -28,12 +28,10 @@ impl<'a> Model<'a> {
     }
 }
 
-/// Read a model blob file.
+/// Read a model blob file: a regular file of at most the largest valid blob's length
+/// ([`civs_model::blob_file`]).
 pub fn read_blob(path: &std::path::Path) -> Result<Vec<u8>, ProtocolError> {
-    std::fs::read(path).map_err(|source| ProtocolError::ModelUnreadable {
-        path: path.display().to_string(),
-        source,
-    })
+    Ok(civs_model::blob_file::read_blob_file(path)?)
 }
 
 /// One vehicle's firmware decision.

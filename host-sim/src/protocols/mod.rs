@@ -172,14 +172,10 @@ pub enum ProtocolError {
         "protocol drl needs a model blob: pass --model FILE (or `model = \"FILE\"` in the config)"
     )]
     MissingModel,
-    /// The model blob could not be read.
-    #[error("cannot read model blob {path}: {source}")]
-    ModelUnreadable {
-        /// Path given.
-        path: String,
-        /// The I/O error.
-        source: std::io::Error,
-    },
+    /// The model blob file could not be read, or is no file a blob can be (its message names
+    /// the path).
+    #[error(transparent)]
+    ModelUnreadable(#[from] civs_model::blob_file::BlobFileError),
     /// The firmware refused the model blob.
     #[error("model blob {path} refused by the firmware: {reason}")]
     ModelRefused {

@@ -18,9 +18,9 @@ mod run;
 mod scenario;
 
 pub use factory::{CustomFactory, ProtocolFactory};
-pub use output::{write_outputs, OutputError, RoadUsers, RunReport};
+pub use output::{write_outputs, OutputDir, OutputError, RoadUsers, RunReport, LOCK_FILE};
 pub use reward::RewardConfig;
-pub use run::{run, run_in_world, RunResult};
+pub use run::{run, run_in_world, NothingSimulated, RunResult};
 pub use scenario::{build_world, build_world_at, trip_spec, World, SUMO_LOG};
 
 use std::time::{Duration, Instant};
@@ -87,6 +87,9 @@ pub enum SimError {
         /// Actions returned.
         given: usize,
     },
+    /// The run ended with nothing, or no connected vehicle, simulated.
+    #[error(transparent)]
+    NothingSimulated(#[from] run::NothingSimulated),
 }
 
 /// What decides a vehicle's CPM: a protocol, or (in training) the learner through its OBU state.

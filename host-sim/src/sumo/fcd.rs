@@ -117,7 +117,10 @@ impl FcdTraffic {
                 }
                 Event::End(ref e) if e.name().as_ref() == b"timestep" => {
                     return match current {
-                        Some(step) => Ok(Some(step)),
+                        Some(step) => {
+                            self.check_unique_ids(&step)?;
+                            Ok(Some(step))
+                        }
                         None => Err(self.file.error("</timestep> without <timestep>")),
                     };
                 }
@@ -141,6 +144,27 @@ impl FcdTraffic {
                 _ => {}
             }
         }
+    }
+
+    /// Two road users of one timestep with one id would be one agent jumping between places
+    /// (and counted once): refused, naming the id.
+    fn check_unique_ids(&self, (time, states): &(f64, Vec<RawState>)) -> Result<(), SumoError> {
+        let mut seen = std::collections::HashSet::with_capacity(states.len());
+        for s in states {
+            if !seen.insert((s.person, s.name.as_str())) {
+                let element = if s.person { "person" } else { "vehicle" };
+                let sharing = states
+                    .iter()
+                    .filter(|o| o.person == s.person && o.name == s.name)
+                    .count();
+                return Err(self.file.error(format!(
+                    "the timestep at {time:.2} s has {sharing} <{element}>s with the id \"{}\": \
+                     every road user of a timestep needs an id of its own",
+                    s.name
+                )));
+            }
+        }
+        Ok(())
     }
 
     fn check_spacing(&mut self, time: f64) -> Result<(), SumoError> {

@@ -73,7 +73,9 @@ pub const PEDESTRIAN_SIZE_M: (f32, f32) = (0.5, 0.5);
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrafficConfig {
-    /// Connected cars (the paper's densities: 50, 100, 150, 200).
+    /// Connected cars (the paper's densities: 50, 100, 150, 200). In a run configuration it is
+    /// always the run's `vehicles`, so it is not written into `config.toml`.
+    #[serde(skip_serializing)]
     pub connected: usize,
     /// Unconnected cars per connected car (the paper has none).
     pub car_share: f32,
