@@ -246,7 +246,7 @@ impl RunConfig {
             path: origin.to_path_buf(),
             message: e.to_string(),
         };
-        let config: RunConfig = toml::from_str(text).map_err(parse_error)?;
+        let mut config: RunConfig = toml::from_str(text).map_err(parse_error)?;
         let table: toml::Table = toml::from_str(text).map_err(parse_error)?;
         let connected = table
             .get("traffic_model")
@@ -265,6 +265,8 @@ impl RunConfig {
                 });
             }
         }
+        // Not written into config.toml: it is `vehicles`, always.
+        config.traffic_model.connected = config.vehicles;
         Ok(config)
     }
 

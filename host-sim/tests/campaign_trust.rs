@@ -86,7 +86,7 @@ fn two_runs_into_one_folder_at_once_one_refuses_and_the_folder_is_the_others() {
             .unwrap();
         let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
         let mut succeeded = 0;
-        for (run, seconds) in [(&a, 2.0), (&b, 3.0)] {
+        for run in [&a, &b] {
             let (_, stderr) = text(run);
             if run.status.success() {
                 succeeded += 1;
@@ -96,7 +96,6 @@ fn two_runs_into_one_folder_at_once_one_refuses_and_the_folder_is_the_others() {
                     "a run may only fail by refusing the busy folder: {stderr}"
                 );
             }
-            let _ = seconds;
         }
         assert!(succeeded >= 1, "trial {trial}: neither run succeeded");
         assert_one_runs_files(&out);

@@ -167,7 +167,10 @@ fn drl_with_a_corrupt_blob_fails_naming_the_file() {
 
 #[test]
 fn outputs_are_written_and_the_config_reruns() {
-    let c = config(ProtocolKind::Etsi);
+    let mut c = config(ProtocolKind::Etsi);
+    // As `civs simulate` resolves it: `[traffic_model] connected` is `vehicles` (and is not
+    // written into config.toml).
+    c.traffic_model.connected = c.vehicles;
     let r = run(&c);
     let dir = tempfile::tempdir().unwrap();
     write_outputs(dir.path(), &c, &r.rows, &r.report).unwrap();
@@ -188,8 +191,10 @@ fn outputs_are_written_and_the_config_reruns() {
     assert!(csv.starts_with("tick,time_s,agents,connected,cpms,"));
     let again = RunConfig::from_file(&dir.path().join("config.toml")).unwrap();
     assert_eq!(again, c);
-    assert!(
-        !dir.path().join("metrics.tmp").exists(),
-        "no temporary left behind"
-    );
+    let temporary: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(temporary.is_empty(), "temporary files left: {temporary:?}");
 }

@@ -112,9 +112,13 @@ const QEMU: Step = Step {
     args: &["xtask", "qemu"],
 };
 
-/// Run fmt (workspace and `hil/m4`), clippy, the workspace tests (nextest when installed), the doc tests, then
-/// `cargo xtask qemu`. `Ok(true)` when every step passed; the closing lines say which failed.
+/// Install what the tests need and the machine lacks (the cross toolchain and QEMU from apt as
+/// root, SUMO from pip: [`crate::tools::provision`]), then run fmt (workspace and `hil/m4`),
+/// clippy, the workspace tests (nextest when installed), the doc tests, then `cargo xtask qemu`.
+/// `Ok(true)` when every step passed; the closing lines say which failed.
 pub fn run(root: &Path) -> Result<bool> {
+    // Whatever cannot be installed is said here; the steps that need it then fail by name.
+    let provisioned = crate::tools::provision()?;
     let tests = if crate::tools::on_path("cargo-nextest", "cargo-nextest").is_ok() {
         NEXTEST
     } else {
@@ -139,6 +143,9 @@ pub fn run(root: &Path) -> Result<bool> {
                 failed.push(step.name);
             }
         }
+    }
+    if !provisioned {
+        println!("xtask test: some tools could not be installed (see the first lines)");
     }
     if failed.is_empty() {
         println!("xtask test: all {} steps passed", steps.len());
