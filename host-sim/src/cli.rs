@@ -364,6 +364,18 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
             result.report.sim_seconds, config.duration
         );
     }
+    let asked = result.report.vehicles_configured as u64;
+    if config.traffic == TrafficKind::Sumo
+        && config.routes.is_none()
+        && result.report.vehicles != asked
+    {
+        // Generated trips depart over the run; some may not have started, or not fit the network.
+        eprintln!(
+            "note: {} of the {asked} connected cars asked for took part (\"vehicles\" in \
+             metrics.json; \"vehicles_configured\" is {asked})",
+            result.report.vehicles
+        );
+    }
     if !args.quiet {
         for note in &result.notes {
             eprintln!("{note}");

@@ -6,7 +6,7 @@
 //! - `civs-model inspect PATH`: print a blob's header and validate it (exit code 1 if invalid).
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
@@ -123,7 +123,7 @@ fn quantize_weights(
     ))
 }
 
-fn inspect(path: &PathBuf) -> anyhow::Result<ExitCode> {
+fn inspect(path: &Path) -> anyhow::Result<ExitCode> {
     let blob = civs_model::blob_file::read_blob_file(path)?;
     let plan = match Plan::from_blob(&blob) {
         Ok(plan) => plan,

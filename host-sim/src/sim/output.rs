@@ -151,7 +151,8 @@ pub struct OutputDir {
 }
 
 impl OutputDir {
-    /// Create `dir` if needed, lock it, and remove an earlier run's [`RUN_FILES`]; refused with
+    /// Create `dir` if needed, lock it, and remove an earlier run's `metrics.json`, `ticks.csv`,
+    /// `config.toml` and `sumo.log`; refused with
     /// [`OutputError::Busy`] while another process holds the lock.
     pub fn claim(dir: &Path) -> Result<OutputDir, OutputError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
