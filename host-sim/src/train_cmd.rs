@@ -320,7 +320,7 @@ pub fn verify_command(args: &VerifyArgs) -> anyhow::Result<()> {
     use civs_model::env::Environment as _;
     let onnx = args.model.join("model.onnx");
     let blob_path = args.model.join("model.blob");
-    let blob = std::fs::read(&blob_path).with_context(|| {
+    let blob = civs_model::blob_file::read_blob_file(&blob_path).with_context(|| {
         format!(
             "cannot read {} (train first: civs train)",
             blob_path.display()
