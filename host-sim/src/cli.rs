@@ -52,6 +52,10 @@ pub enum Command {
     /// fails when a bound fails (needs `--features train`).
     #[cfg(feature = "train")]
     Verify(crate::train_cmd::VerifyArgs),
+    /// Write a trained checkpoint's float network (`weights.bin`) as ONNX, as `civs train`
+    /// writes the last one's (needs `--features train`).
+    #[cfg(feature = "train")]
+    ExportOnnx(crate::train_cmd::ExportArgs),
 }
 
 /// The keys of a run, each overriding the `--config` file (and the file the defaults).
@@ -302,6 +306,8 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => crate::train_cmd::train_command(&args),
         #[cfg(feature = "train")]
         Command::Verify(args) => crate::train_cmd::verify_command(&args),
+        #[cfg(feature = "train")]
+        Command::ExportOnnx(args) => crate::train_cmd::export_command(&args),
         Command::Hil(args) => crate::hil::main(&args),
         Command::RecordStates(args) => record_states(&args),
         Command::Defaults => {

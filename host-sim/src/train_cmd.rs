@@ -402,3 +402,29 @@ pub fn verify_command(args: &VerifyArgs) -> anyhow::Result<()> {
     anyhow::ensure!(r.passes() && qr.passes(), "a bound failed (table above)");
     Ok(())
 }
+
+/// `civs export-onnx`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ExportArgs {
+    /// Float weights (`weights.bin` of a `civs train` checkpoint).
+    #[arg(long, value_name = "FILE")]
+    pub weights: PathBuf,
+    /// Where to write the ONNX file.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+/// Run `civs export-onnx`.
+pub fn export_command(args: &ExportArgs) -> anyhow::Result<()> {
+    let bytes = std::fs::read(&args.weights)
+        .with_context(|| format!("cannot read {}", args.weights.display()))?;
+    let model = FloatModel::from_weights_bytes(&bytes).with_context(|| {
+        format!(
+            "{} is not a weights file of civs train",
+            args.weights.display()
+        )
+    })?;
+    civs_model::train::export::export_weights_onnx(&model, &args.out)?;
+    eprintln!("civs export-onnx: wrote {}", args.out.display());
+    Ok(())
+}

@@ -25,3 +25,10 @@ pub fn export_onnx(net: &QNet, path: &Path) -> anyhow::Result<()> {
     let bytes = model.as_bytes().to_vec();
     super::write_atomic(path, &bytes).with_context(|| format!("writing {}", path.display()))
 }
+
+/// Write the float network of `weights` (a `weights.bin` file's model) as ONNX to `path`: how a
+/// checkpoint other than the last is shipped.
+pub fn export_weights_onnx(weights: &crate::FloatModel, path: &Path) -> anyhow::Result<()> {
+    let net = QNet::from_float_model(weights, &Device::flex())?;
+    export_onnx(&net, path)
+}
