@@ -34,6 +34,9 @@ pub enum Command {
     /// Host-in-the-loop: some vehicles' decisions made by `civs-obu` processes over the wire,
     /// each checked against the in-process firmware (non-zero exit on any mismatch).
     Hil(crate::hil::HilArgs),
+    /// The paper's evaluation end to end: every protocol, density and seed on town02 and the
+    /// model's training-time checkpoints, then Figures 7–9, results.json/.csv and REPORT.md.
+    Reproduce(crate::reproduce::ReproduceArgs),
     /// Chart the metrics of one or more runs (their output directories) side by side.
     Plot(PlotArgs),
     /// Print the default configuration: every key of `--config` files with its default value,
@@ -271,6 +274,7 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
             what: BenchCommand::Udp(args),
         } => crate::hil::bench::main(&args),
         Command::Plot(args) => crate::plot::plot(&args.runs, &args.out),
+        Command::Reproduce(args) => crate::reproduce::main(&args),
         #[cfg(feature = "train")]
         Command::Train(args) => crate::train_cmd::train_command(&args),
         #[cfg(feature = "train")]

@@ -16,6 +16,7 @@ pub mod map;
 pub mod metrics;
 pub mod plot;
 pub mod protocols;
+pub mod reproduce;
 pub mod sensors;
 pub mod sim;
 pub mod sumo;
