@@ -161,9 +161,15 @@ fn executor(args: &ReproduceArgs, artifacts: &Artifacts) -> Executor {
 
 /// Run `civs reproduce`.
 pub fn main(args: &ReproduceArgs) -> anyhow::Result<()> {
+    run(args).map(|_| ())
+}
+
+/// Run `civs reproduce`; what happened to the runs (none simulated for `--plan` and `--merge`).
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<execute::Outcome> {
     let started = std::time::Instant::now();
     if !args.merge.is_empty() {
-        return merge(args, started);
+        merge(args, started)?;
+        return Ok(execute::Outcome::default());
     }
     let artifacts = artifacts(args)?;
     for n in &artifacts.curve_rows_without_blob {
@@ -175,7 +181,8 @@ pub fn main(args: &ReproduceArgs) -> anyhow::Result<()> {
     }
     let campaign = Campaign::new(sizes(args)?, &artifacts);
     if let Some(plan) = &args.plan {
-        return write_plan(args, &campaign, plan);
+        write_plan(args, &campaign, plan)?;
+        return Ok(execute::Outcome::default());
     }
     claim(&args.out, &campaign)?;
     let executor = executor(args, &artifacts);
@@ -222,9 +229,10 @@ pub fn main(args: &ReproduceArgs) -> anyhow::Result<()> {
             "civs reproduce: {how} complete in {}; build the figures with `civs reproduce --merge DIR... --out DIR`",
             args.out.display()
         );
-        return Ok(());
+        return Ok(outcome);
     }
-    publish(&args.out, &campaign, how, wall)
+    publish(&args.out, &campaign, how, wall)?;
+    Ok(outcome)
 }
 
 /// The groups of `--only`: each run alone, a `random` run after its drl run.

@@ -111,7 +111,7 @@ pub fn render(results: &Results, figures: &[(String, String)], timing: &Timing) 
     );
     let _ = writeln!(
         md,
-        "Machine: {}. {}: {:.0} s wall. Sum of the runs' own wall times: {:.0} s.\n",
+        "Machine: {}. Run as {}: {:.0} s wall. Sum of the runs' own wall times: {:.0} s.\n",
         timing.machine,
         timing.how,
         timing.wall_seconds,
@@ -304,13 +304,18 @@ mod tests {
 
     #[test]
     fn the_paired_difference_matches_seeds_not_positions() {
-        // Seeds 101, 102, 103: a − b = 0.1, 0.2, 0.3 once matched by seed.
+        // Seeds 101, 102, 103: a − b = 0.10, 0.11, 0.09 once matched by seed: mean 0.10,
+        // s = 0.01, half-width 4.303 · 0.01 / √3 = 0.0248, so the interval is above 0.
         let a = row(&[101, 102, 103], &[0.6, 0.7, 0.8]);
-        let b = row(&[103, 101, 102], &[0.5, 0.5, 0.5]);
+        let b = row(&[103, 101, 102], &[0.71, 0.5, 0.59]);
         let d = paired(&a, &b).unwrap();
         assert_eq!(d.n, 3);
-        assert!((d.mean - 0.2).abs() < 1e-9);
+        assert!((d.mean - 0.1).abs() < 1e-9);
+        assert!((d.ci95.unwrap() - 0.024_843).abs() < 1e-5, "{d:?}");
         assert!(verdict(&d).starts_with("higher"));
+        // Matched by position instead, the differences would be −0.11, 0.2, 0.21: no sign.
+        let e = paired(&a, &row(&[101, 102, 103], &[0.71, 0.5, 0.59])).unwrap();
+        assert!(verdict(&e).starts_with("not distinguishable"));
     }
 
     #[test]
