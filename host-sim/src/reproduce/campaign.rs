@@ -49,11 +49,15 @@ pub struct Sizes {
     pub checkpoint_seeds: Vec<u64>,
     /// Simulated seconds of a checkpoint run.
     pub checkpoint_duration_s: f64,
+    /// Run at most this many checkpoints, spread evenly over the training from the first to the
+    /// last (all when absent): a training may write many.
+    #[serde(default)]
+    pub max_checkpoints: Option<usize>,
 }
 
 impl Sizes {
-    /// The full campaign: 4 densities × 5 seeds × 60 s for the six protocols, every checkpoint
-    /// at every density with 2 seeds × 60 s (the time budget: docs/reproduce.md).
+    /// The full campaign: 4 densities × 5 seeds × 60 s for the six protocols; up to 8
+    /// checkpoints at every density with 2 seeds × 30 s (the time budget: docs/reproduce.md).
     pub fn full() -> Sizes {
         Sizes {
             densities: vec![50, 100, 150, 200],
@@ -61,11 +65,13 @@ impl Sizes {
             duration_s: 60.0,
             checkpoint_densities: vec![50, 100, 150, 200],
             checkpoint_seeds: vec![101, 102],
-            checkpoint_duration_s: 60.0,
+            checkpoint_duration_s: 30.0,
+            max_checkpoints: Some(8),
         }
     }
 
-    /// `--quick`: 2 densities × 2 seeds × 10 s, checkpoints at 200 vehicles, 1 seed × 10 s.
+    /// `--quick`: 2 densities × 2 seeds × 10 s; up to 6 checkpoints at 200 vehicles, 1 seed ×
+    /// 10 s.
     pub fn quick() -> Sizes {
         Sizes {
             densities: vec![50, 200],
@@ -74,6 +80,7 @@ impl Sizes {
             checkpoint_densities: vec![200],
             checkpoint_seeds: vec![101],
             checkpoint_duration_s: 10.0,
+            max_checkpoints: Some(6),
         }
     }
 
@@ -84,7 +91,7 @@ impl Sizes {
         let sizes: Sizes = toml::from_str(&text).map_err(|e| {
             anyhow::anyhow!(
                 "--sizes {}: {e}(keys: densities, seeds, duration_s, checkpoint_densities, \
-                 checkpoint_seeds, checkpoint_duration_s)",
+                 checkpoint_seeds, checkpoint_duration_s, optional max_checkpoints)",
                 path.display()
             )
         })?;
@@ -114,6 +121,9 @@ impl Sizes {
             if !(d.is_finite() && d >= 0.1) {
                 return bad(format!("duration {d} s: at least one 0.1 s tick"));
             }
+        }
+        if self.max_checkpoints == Some(0) {
+            return bad("max_checkpoints = 0: Figures 8 and 9 need at least one".into());
         }
         if let Some(n) = self
             .checkpoint_densities
@@ -289,6 +299,23 @@ impl Campaign {
     }
 }
 
+/// At most `max` of `all`, spread evenly: the first, the last, and between them those nearest to
+/// equal steps.
+pub fn spread<T: Clone>(all: &[T], max: Option<usize>) -> Vec<T> {
+    let k = all.len();
+    match max {
+        Some(m) if m < k => {
+            if m == 1 {
+                return all.last().cloned().into_iter().collect();
+            }
+            (0..m)
+                .filter_map(|i| all.get((i * (k - 1) + (m - 1) / 2) / (m - 1)).cloned())
+                .collect()
+        }
+        _ => all.to_vec(),
+    }
+}
+
 /// `--shard I/N`: the I-th (1-based) of N slices.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Shard {
@@ -333,6 +360,7 @@ mod tests {
                 checkpoint_densities: vec![200],
                 checkpoint_seeds: vec![101],
                 checkpoint_duration_s: 0.5,
+                max_checkpoints: None,
             },
             model_fnv: "m".into(),
             checkpoints: (0..checkpoints)
@@ -387,6 +415,18 @@ mod tests {
         let mut all: Vec<String> = c.runs().into_iter().map(|r| r.id).collect();
         all.sort();
         assert_eq!(ids, all);
+    }
+
+    #[test]
+    fn at_most_four_of_ten_checkpoints_are_the_first_the_last_and_two_evenly_between() {
+        let all: Vec<u32> = (0..10).collect();
+        // Steps of 9 / 3 = 3: indices 0, 3, 6, 9.
+        assert_eq!(spread(&all, Some(4)), [0, 3, 6, 9]);
+        // Steps of 9 / 4 = 2.25: 0, 2.25, 4.5, 6.75, 9, rounded to nearest.
+        assert_eq!(spread(&all, Some(5)), [0, 2, 5, 7, 9]);
+        assert_eq!(spread(&all, Some(1)), [9]);
+        assert_eq!(spread(&all, Some(20)), all);
+        assert_eq!(spread(&all, None), all);
     }
 
     #[test]
