@@ -3,16 +3,17 @@
 //! - `cargo xtask qemu`: the firmware on an emulated Cortex-M4F, checked bit for bit against the
 //!   host build on the same inputs, with its footprint held against `hil/m4/budget.toml`;
 //! - `cargo xtask test`: the README's test command (fmt, clippy, tests, doc tests, then `qemu`);
-//! - `cargo xtask evaluate`: the main job, the paper's evaluation grid on the simulator.
+//! - `cargo xtask reproduce`: the main job, `civs reproduce` (the paper's evaluation end to end)
+//!   after a release build of `civs`.
 
 mod assets;
 mod budget;
 mod compare;
 mod elf_size;
-mod evaluate;
 mod image;
 mod qemu;
 mod qemu_cmd;
+mod reproduce;
 mod scene;
 mod test_cmd;
 mod tools;
@@ -24,8 +25,9 @@ use std::process::ExitCode;
 const USAGE: &str = "usage: cargo xtask <command>\n\n\
   qemu   build the Cortex-M4F image, run it on QEMU mps2-an386, compare it with the host build\n\
   test   fmt --check, clippy -D warnings, workspace tests, doc tests, then qemu\n\
-  evaluate [--quick] [--out DIR] [--model BLOB]\n\
-         the paper's evaluation grid on town02 (every protocol × 50–200 vehicles), plots, summary";
+  reproduce [--quick] [--out DIR] [--model DIR] [ARGS of civs reproduce]\n\
+         build civs (release), run civs reproduce (default --out runs/reproduce): the paper's\n\
+         evaluation on town02, Figures 7-9, results.json, REPORT.md (--help lists every option)";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -37,7 +39,11 @@ fn main() -> ExitCode {
             Ok(false) => return ExitCode::FAILURE,
             other => other.map(|_| ()),
         },
-        Some("evaluate") => evaluate::run(&root, &args[1..]),
+        Some("reproduce") => reproduce::run(&root, &args[1..]),
+        Some("evaluate") => {
+            eprintln!("xtask: `evaluate` is now `cargo xtask reproduce` (the same grid, with 5 seeds, confidence intervals, the checkpoints' Figures 8-9 and a report); `cargo xtask reproduce --quick` for a smoke run");
+            return ExitCode::from(2);
+        }
         Some("help" | "-h" | "--help") => {
             println!("{USAGE}");
             return ExitCode::SUCCESS;

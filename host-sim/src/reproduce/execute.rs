@@ -99,7 +99,11 @@ impl Executor {
         let runs = rundir::runs_dir(&self.out);
         std::fs::create_dir_all(&runs)
             .with_context(|| format!("cannot create {}", runs.display()))?;
-        rundir::remove_stale_temporaries(&runs);
+        for id in rundir::remove_stale_temporaries(&runs) {
+            if !self.quiet {
+                eprintln!("civs reproduce: {id} was interrupted in an earlier invocation: its unfinished folder is removed and the run redone");
+            }
+        }
         // The longest groups first, so the last to finish is a short one.
         groups.sort_by(|a, b| {
             let ca: f64 = a.runs.iter().map(cost).sum();

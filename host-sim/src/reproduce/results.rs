@@ -129,7 +129,7 @@ pub const METRICS: [MetricInfo; 12] = [
 pub fn run_values(m: &RunMetrics) -> Vec<(String, Option<f64>)> {
     let kb = match (m.cpms_per_vehicle_per_s, m.mean_cpm_bytes) {
         (Some(c), Some(b)) => Some(c * b / 1000.0),
-        (Some(c), None) if c == 0.0 => Some(0.0),
+        (Some(0.0), None) => Some(0.0),
         _ => None,
     };
     // Knowledge per byte: the detection-ratio points (× 100) a vehicle owes to CPMs rather than

@@ -59,23 +59,28 @@ pub fn read_complete(runs: &Path, spec: &RunSpec) -> Option<CompleteRun> {
     Some(CompleteRun { record, metrics })
 }
 
-/// Remove temporary folders left by processes that are gone (interrupted runs). A process is
-/// gone when `/proc/<pid>` is.
-pub fn remove_stale_temporaries(runs: &Path) {
+/// Remove temporary folders left by processes that are gone (interrupted runs); the ids of the
+/// runs they held. A process is gone when `/proc/<pid>` is.
+pub fn remove_stale_temporaries(runs: &Path) -> Vec<String> {
+    let mut removed = Vec::new();
     let Ok(entries) = std::fs::read_dir(runs) else {
-        return;
+        return removed;
     };
     for entry in entries.flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
         let Some(rest) = name.strip_prefix(TMP_PREFIX) else {
             continue;
         };
-        let pid = rest.rsplit('-').nth(1).and_then(|p| p.parse::<u32>().ok());
-        let alive = pid.is_some_and(|p| Path::new(&format!("/proc/{p}")).exists());
-        if !alive {
-            let _ = std::fs::remove_dir_all(entry.path());
+        let mut parts = rest.rsplitn(3, '-');
+        let (_, pid, id) = (parts.next(), parts.next(), parts.next());
+        let alive = pid
+            .and_then(|p| p.parse::<u32>().ok())
+            .is_some_and(|p| Path::new(&format!("/proc/{p}")).exists());
+        if !alive && std::fs::remove_dir_all(entry.path()).is_ok() {
+            removed.push(id.unwrap_or(rest).to_string());
         }
     }
+    removed
 }
 
 /// A fresh temporary folder for run `id` in `runs`.
