@@ -33,7 +33,7 @@ use rundir::CompleteRun;
 /// `civs reproduce`.
 #[derive(Debug, Clone, Args)]
 pub struct ReproduceArgs {
-    /// The campaign's folder: runs/<id>/ per run, campaign.json, and (when every run is there)
+    /// The campaign's folder: `runs/<id>/` per run, campaign.json, and (when every run is there)
     /// the figures, results.json, results.csv and REPORT.md. Rerunning into it resumes.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
