@@ -122,9 +122,10 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> a
     let lo = lows.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = highs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let pad = ((hi - lo) * 0.08).max(hi.abs() * 0.02).max(1e-3);
+    // Headroom above the data for the legend (upper right), so it hides no point.
     let (y0, y1) = (
         (lo - pad).max(if lo >= 0.0 { 0.0 } else { lo - pad }),
-        hi + pad,
+        hi + pad + (hi - lo + pad) * 0.45,
     );
     let (x0, x1) = p.x_range;
     let mut chart = ChartBuilder::on(area)
@@ -194,7 +195,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> a
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
+        .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 11))

@@ -27,6 +27,14 @@ fn fmt_est(e: &Estimate) -> String {
     }
 }
 
+/// A difference, with enough decimals to show the small ones.
+fn fmt_diff(e: &Estimate) -> String {
+    match e.ci95 {
+        Some(ci) => format!("{:+.5} ± {:.5}", e.mean, ci),
+        None => format!("{:+.5}", e.mean),
+    }
+}
+
 fn cell(r: Option<&ResultRow>) -> String {
     r.map_or("–".into(), |r| fmt_est(&r.estimate))
 }
@@ -139,7 +147,7 @@ pub fn render(results: &Results, figures: &[(String, String)], timing: &Timing) 
     let rel =
         |n: usize, base: &str, m: &str| match (results.get("drl", n, m), results.get(base, n, m)) {
             (Some(a), Some(b)) => relative(a.estimate.mean, b.estimate.mean)
-                .map_or("–".into(), |r| format!("{r:+.1} %")),
+                .map_or("–".into(), |r| format!("{r:+.2} %")),
             _ => "–".into(),
         };
     for &n in &s.densities {
@@ -176,7 +184,7 @@ pub fn render(results: &Results, figures: &[(String, String)], timing: &Timing) 
             };
             let _ = writeln!(
                 md,
-                "\n- {what}: the largest gain over `periodic` here is {r:+.1} % (at {n} vehicles), which {reached} the paper's +{paper:.0} %."
+                "\n- {what}: the largest gain over `periodic` here is {r:+.2} % (at {n} vehicles), which {reached} the paper's +{paper:.0} %."
             );
         }
     }
@@ -220,7 +228,7 @@ pub fn render(results: &Results, figures: &[(String, String)], timing: &Timing) 
                     let _ = writeln!(
                         md,
                         "- `drl` − `{base}`, {what}: {} over {} paired seeds: {}.",
-                        fmt_est(&d),
+                        fmt_diff(&d),
                         d.n,
                         verdict(&d)
                     );
@@ -243,10 +251,14 @@ pub fn render(results: &Results, figures: &[(String, String)], timing: &Timing) 
         if let (Some((k, v)), Some(p)) = (best, results.get("periodic", n, "detection_ratio")) {
             let _ = writeln!(
                 md,
-                "Figure 8 at {n} vehicles: the best checkpoint is {} ({:.0} s of training) with detection {v:.3}, against `periodic`'s {:.3} ({}).\n",
+                "Figure 8 at {n} vehicles: the best checkpoint is {} ({:.0} s of training) with detection {v:.3} ({} seeds × {} s), against `periodic`'s {:.3} ({} seeds × {} s; {}).\n",
                 k.checkpoint,
                 k.train_seconds,
+                s.checkpoint_seeds.len(),
+                s.checkpoint_duration_s,
                 p.estimate.mean,
+                s.seeds.len(),
+                s.duration_s,
                 if v > p.estimate.high() { "above periodic's interval" } else if v < p.estimate.low() { "below periodic's interval" } else { "within periodic's interval" }
             );
         }
