@@ -451,14 +451,48 @@ fn merge(args: &ReproduceArgs, started: std::time::Instant) -> anyhow::Result<()
         }
     }
     let how = format!(
-        "merged from {}",
+        "a merge of {}",
         args.merge
             .iter()
-            .map(|d| d.display().to_string())
+            .map(|d| format!("{} ({})", d.display(), invocations(d)))
             .collect::<Vec<_>>()
             .join(", ")
     );
     publish(&args.out, &campaign, how, started.elapsed().as_secs_f64())
+}
+
+/// What the `timing-*.json` files of a campaign folder say: each invocation and its wall time.
+fn invocations(dir: &Path) -> String {
+    let mut found = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if !(name.starts_with("timing-") && name.ends_with(".json")) {
+                continue;
+            }
+            let json: Option<serde_json::Value> = std::fs::read_to_string(entry.path())
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok());
+            if let Some(j) = json {
+                let ran = j["runs_simulated"].as_array().map_or(0, Vec::len);
+                if ran > 0 {
+                    found.push(format!(
+                        "{}: {ran} runs in {:.0} s wall, {} jobs × {} threads",
+                        j["how"].as_str().unwrap_or("?"),
+                        j["wall_seconds"].as_f64().unwrap_or(f64::NAN),
+                        j["jobs"],
+                        j["threads_per_run"]
+                    ));
+                }
+            }
+        }
+    }
+    found.sort();
+    if found.is_empty() {
+        "no timing recorded".into()
+    } else {
+        found.join("; ")
+    }
 }
 
 fn copy_run(from: &Path, to: &Path, spec: &RunSpec) -> anyhow::Result<()> {
