@@ -382,8 +382,9 @@ pub fn verify_command(args: &VerifyArgs) -> anyhow::Result<()> {
         r.transmit_share
     );
     println!(
-        "| quantised ONNX ({}) by tract: states with fc2's int32 accumulators equal to the firmware's | all | {} of {} (max difference {} steps, {:.2e} of the Q range) | {} |",
+        "| quantised ONNX ({}) by tract: states with fc2's int32 accumulators equal to the firmware's | >= {:.1} % | {} of {} (max difference {} steps, {:.2e} of the Q range) | {} |",
         qonnx.display(),
+        100.0 * civs_model::verify::MIN_EXACT,
         qr.raw_exact,
         qr.states,
         qr.raw_max_abs_diff,
