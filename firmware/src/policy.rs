@@ -23,7 +23,7 @@ use crate::congestion::{self, NetworkLoad};
 pub use crate::messages::Action;
 use crate::messages::{Bsm, Cpm, ObjectList, PerceivedObject};
 use crate::projection::{self, Category};
-use crate::qnet::{Arena, BlobError, Plan, QValuesI8};
+use crate::qnet::{Arena, BlobError, PackedPlan, Plan, QValuesI8};
 use crate::window::{Continuity, Row, StateWindow};
 
 /// What the OBU is handed each 100 ms tick.
@@ -144,6 +144,16 @@ impl<'a> Decision<'a> {
         self.plan.forward_i8(&self.input, &mut self.arena)
     }
 
+    /// Stage 4 on a host: the same int8 forward pass (the same bits) on weights prepared once,
+    /// when `packed` was prepared from this decision's plan; otherwise [`Decision::forward_i8`].
+    pub fn forward_i8_packed(&mut self, packed: &PackedPlan<'_>) -> QValuesI8 {
+        if packed.plan().same_weights(&self.plan) {
+            packed.forward_i8(&self.input)
+        } else {
+            self.forward_i8()
+        }
+    }
+
     /// Stage 4b: the f32 forward pass, when the float check is on and the blob has float weights.
     pub fn forward_f32(&mut self) -> Option<[f32; 2]> {
         if !self.float_check || !self.plan.has_float() {
@@ -154,10 +164,23 @@ impl<'a> Decision<'a> {
 
     /// One 100 ms tick: all stages in order.
     pub fn tick(&mut self, inputs: &TickInputs<'_>) -> TickOutcome {
+        self.tick_on(inputs, None)
+    }
+
+    /// [`Decision::tick`] with stage 4 on weights prepared once ([`Decision::forward_i8_packed`]):
+    /// a host's decisions share one [`PackedPlan`]. The outcome is the same.
+    pub fn tick_packed(&mut self, inputs: &TickInputs<'_>, packed: &PackedPlan<'_>) -> TickOutcome {
+        self.tick_on(inputs, Some(packed))
+    }
+
+    fn tick_on(&mut self, inputs: &TickInputs<'_>, packed: Option<&PackedPlan<'_>>) -> TickOutcome {
         let cells = self.project(inputs);
         let psi = self.estimate_load(inputs);
         let continuity = self.push_window(inputs.tick, cells, psi);
-        let q = self.forward_i8();
+        let q = match packed {
+            Some(packed) => self.forward_i8_packed(packed),
+            None => self.forward_i8(),
+        };
         let q_f32 = self.forward_f32();
         let action = decide(&q);
         let cpm = (action == Action::Transmit).then(|| assemble_cpm(inputs));

@@ -21,6 +21,7 @@ mod int8;
 mod int8_m4;
 mod int8_wide;
 mod loader;
+mod packed;
 mod patch;
 pub mod requant;
 
@@ -29,6 +30,7 @@ use core::fmt;
 use crate::config::INPUT_LEN;
 use arch::{ACTIONS, CONV1, CONV2, CONV3, FC1, FC2, MAX_TAPS};
 pub use error::{BlobError, QuantIssue};
+pub use packed::PackedPlan;
 use float::FloatLayer;
 use int8::{le_f32, Int8Layer};
 
@@ -218,6 +220,16 @@ impl<'a> Plan<'a> {
             int8: loaded.int8,
             float: loaded.float,
         })
+    }
+
+    /// Whether `other` reads the very same weights (the same blob in memory), so that both give
+    /// the same results on every input.
+    pub fn same_weights(&self, other: &Plan<'_>) -> bool {
+        self.int8
+            .iter()
+            .zip(&other.int8)
+            .all(|(a, b)| core::ptr::eq(a.weights, b.weights) && core::ptr::eq(a.bias, b.bias))
+            && self.header == other.header
     }
 
     /// Whether the blob carries the f32 weights.

@@ -376,7 +376,7 @@ pub fn run(
             plan,
             float_check,
         )),
-        None => Box::new(Drl::new(obu, model)),
+        None => Box::new(Drl::new(obu, &model)),
     }));
     config.validate().map_err(SimError::from)?;
     let world = sim::build_world(&config)?;

@@ -3,18 +3,23 @@
 //! network load ψ, int8 Q-network) on exactly what a real OBU is handed each tick — its
 //! detections, the BSMs and CPMs it received, the tick — and broadcasts the CPM the firmware
 //! assembles when the action is Transmit.
+//!
+//! The vehicles share one [`PackedPlan`]: the blob's weights prepared once for the host's int8
+//! kernels (the same bits as the firmware's own pass, which the Cortex-M image runs).
 
 use civs_firmware::config::ObuConfig;
 use civs_firmware::messages::Cpm;
 use civs_firmware::policy::Decision;
-use civs_firmware::qnet::Plan;
+use civs_firmware::qnet::{PackedPlan, Plan};
+use std::sync::Arc;
 
 use super::{ObuView, Protocol, ProtocolError};
 
-/// A model blob read from a file and validated once; every vehicle's decision borrows it.
-#[derive(Clone, Copy)]
+/// A model blob read from a file, validated once and its weights prepared once; every
+/// vehicle's decision borrows it.
+#[derive(Clone)]
 pub struct Model<'a> {
-    plan: Plan<'a>,
+    packed: Arc<PackedPlan<'a>>,
 }
 
 impl<'a> Model<'a> {
@@ -24,7 +29,9 @@ impl<'a> Model<'a> {
             path: path.into(),
             reason: e.to_string(),
         })?;
-        Ok(Model { plan })
+        Ok(Model {
+            packed: Arc::new(PackedPlan::new(plan)),
+        })
     }
 }
 
@@ -40,19 +47,23 @@ pub fn read_blob(path: &std::path::Path) -> Result<Vec<u8>, ProtocolError> {
 pub struct Drl<'a> {
     // Boxed: the window, input tensor and arena are tens of kilobytes.
     decision: Box<Decision<'a>>,
+    packed: Arc<PackedPlan<'a>>,
 }
 
 impl<'a> Drl<'a> {
     /// A fresh decision maker (empty window) on `model`.
-    pub fn new(config: ObuConfig, model: Model<'a>) -> Self {
+    pub fn new(config: ObuConfig, model: &Model<'a>) -> Self {
         Drl {
-            decision: Box::new(Decision::new(config, model.plan)),
+            decision: Box::new(Decision::new(config, *model.packed.plan())),
+            packed: Arc::clone(&model.packed),
         }
     }
 }
 
 impl Protocol for Drl<'_> {
     fn decide(&mut self, view: &ObuView<'_>) -> Option<Cpm> {
-        self.decision.tick(&view.tick_inputs()).cpm
+        self.decision
+            .tick_packed(&view.tick_inputs(), &self.packed)
+            .cpm
     }
 }

@@ -70,7 +70,7 @@ impl<'a> ProtocolFactory<'a> {
             ProtocolFactory::Novelty(config) => Box::new(Novelty::new(*config)),
             ProtocolFactory::Periodic => Box::new(Periodic::new()),
             ProtocolFactory::Etsi(fresh) => Box::new(fresh.as_ref().clone()),
-            ProtocolFactory::Drl(obu, model) => Box::new(Drl::new(*obu, **model)),
+            ProtocolFactory::Drl(obu, model) => Box::new(Drl::new(*obu, model)),
             ProtocolFactory::Custom(make) => make(),
         };
         Brain::Protocol(protocol)
