@@ -54,13 +54,46 @@ pub struct Pose {
 impl Pose {
     /// The world-frame point of a point given in this pose's vehicle frame.
     pub fn to_world(&self, ahead: f32, left: f32) -> (f32, f32) {
-        let (s, c) = sin_cos(self.heading);
+        self.frame().to_world(ahead, left)
+    }
+
+    /// The vehicle-frame point (ahead, left) of a world-frame point.
+    pub fn to_local(&self, x: f32, y: f32) -> (f32, f32) {
+        self.frame().to_local(x, y)
+    }
+
+    /// This pose with its heading's sine and cosine computed once, for many points.
+    pub fn frame(&self) -> Frame {
+        let (sin, cos) = sin_cos(self.heading);
+        Frame {
+            x: self.x,
+            y: self.y,
+            sin,
+            cos,
+        }
+    }
+}
+
+/// A [`Pose`] with `sin_cos(heading)` computed once: the same results as the pose's own
+/// conversions, point after point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    x: f32,
+    y: f32,
+    sin: f32,
+    cos: f32,
+}
+
+impl Frame {
+    /// The world-frame point of a point given in the vehicle frame.
+    pub fn to_world(&self, ahead: f32, left: f32) -> (f32, f32) {
+        let (s, c) = (self.sin, self.cos);
         (self.x + c * ahead - s * left, self.y + s * ahead + c * left)
     }
 
     /// The vehicle-frame point (ahead, left) of a world-frame point.
     pub fn to_local(&self, x: f32, y: f32) -> (f32, f32) {
-        let (s, c) = sin_cos(self.heading);
+        let (s, c) = (self.sin, self.cos);
         let (dx, dy) = (x - self.x, y - self.y);
         (c * dx + s * dy, -s * dx + c * dy)
     }

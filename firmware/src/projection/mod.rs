@@ -61,8 +61,10 @@ pub fn project_states(
             set(state);
         }
     };
+    // Every received position goes through the ego's frame: its sine and cosine once.
+    let ego_frame = ego.pose.frame();
     let ego_cell_of_world = |x: f32, y: f32| {
-        let (ahead, left) = ego.pose.to_local(x, y);
+        let (ahead, left) = ego_frame.to_local(x, y);
         sector.cell_of(ahead, left)
     };
 
@@ -79,8 +81,9 @@ pub fn project_states(
             s.bsm = true;
             s.cpm = true;
         });
+        let sender = c.pose.frame();
         for o in &c.objects {
-            let (x, y) = c.pose.to_world(o.ahead, o.left);
+            let (x, y) = sender.to_world(o.ahead, o.left);
             // The ego reported back to itself is no object of its surroundings.
             let (dx, dy) = (x - ego.pose.x, y - ego.pose.y);
             let r = config.self_report_radius_m;

@@ -60,8 +60,9 @@ impl Sector {
 
     /// The cell (`ring * SLICES + slice`) holding the ego-frame point, or `None` outside the view.
     pub(crate) fn cell_of(&self, ahead: f32, left: f32) -> Option<usize> {
-        let b = bearing(ahead, left)?;
+        // The range first: most received objects lie beyond the rings, and skip the atan2.
         let ring = self.ring_of(ahead * ahead + left * left)?;
+        let b = bearing(ahead, left)?;
         let slice = self.slice_of(b)?;
         Some(ring * SLICES + slice)
     }
