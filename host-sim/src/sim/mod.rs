@@ -614,8 +614,10 @@ impl<'a> Back<'a> {
         if !reads.iter().any(|&r| r) {
             return;
         }
+        // Which transmissions each receiver gets, in transmission order (serial and cheap); then
+        // the receivers copy theirs in parallel (a CPM is kilobytes, and hundreds arrive).
+        let mut inboxes: Vec<Vec<u32>> = vec![Vec::new(); vehicles.len()];
         for (tx_index, (message, group)) in outgoing.tx.iter().zip(messages).enumerate() {
-            let from = outgoing.tx_from[tx_index];
             for delivery in group.receptions {
                 if !delivery.delivered() {
                     continue;
@@ -627,8 +629,14 @@ impl<'a> Back<'a> {
                 {
                     continue;
                 }
-                let receiver = &mut vehicles[rx];
-                match message.kind {
+                inboxes[rx].push(tx_index as u32);
+            }
+        }
+        let fill = |(receiver, inbox): (&mut Vehicle<'_>, Vec<u32>)| {
+            for tx_index in inbox {
+                let tx_index = tx_index as usize;
+                let from = outgoing.tx_from[tx_index];
+                match outgoing.tx[tx_index].kind {
                     MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
                     MessageKind::Cpm => {
                         if let Some(cpm) = decided[from].cpm.as_ref() {
@@ -637,7 +645,8 @@ impl<'a> Back<'a> {
                     }
                 }
             }
-        }
+        };
+        vehicles.par_iter_mut().zip(inboxes).for_each(fill);
     }
 
     /// Make `self.vehicles` line up with this tick's connected vehicles: keep the state of those
