@@ -90,7 +90,10 @@ fn main() -> anyhow::Result<()> {
         "{} recorded states, {rounds} alternating rounds; tract takes the int8 path's decision on {agree} of them",
         states.len(),
     );
-    println!("tract-onnx (f32, optimised)      {:8.1} µs per pass", t * 1e6);
+    println!(
+        "tract-onnx (f32, optimised)      {:8.1} µs per pass",
+        t * 1e6
+    );
     println!(
         "firmware int8, Plan::forward_i8  {:8.1} µs per pass  ({:.2}× faster than tract)",
         p * 1e6,

@@ -1,10 +1,11 @@
-//! Every int8 kernel ([`Int8Kernel`]) gives the reference kernel's bits: on random states, on
+//! Every int8 kernel ([`Int8Kernel`], and the host's [`PackedPlan`]) gives the reference kernel's
+//! bits: on the recorded states of `model/artifacts/calibration.states`, on random states, on
 //! sparse states like the simulator's (mostly empty planes, missing history rows), and on a blob
 //! whose weights and activations sit at the bounds the packed kernel's split relies on.
 
 use civs_firmware::config::{CELLS, INPUT_LEN, WINDOW};
 use civs_firmware::qnet::format;
-use civs_firmware::qnet::{Arena, Int8Kernel, Plan};
+use civs_firmware::qnet::{Arena, Int8Kernel, PackedPlan, Plan};
 use civs_model::blob::seal_crc;
 use civs_model::state::{input_index, random_states};
 use rand::{Rng, SeedableRng};
@@ -14,6 +15,7 @@ const FAST: [Int8Kernel; 2] = [Int8Kernel::PackedPairs, Int8Kernel::Wide];
 
 fn assert_kernels_agree(plan: &Plan<'_>, states: &[[f32; INPUT_LEN]]) {
     let mut arena = Arena::new();
+    let packed = Box::new(PackedPlan::new(*plan));
     for (i, state) in states.iter().enumerate() {
         let reference = plan.forward_i8_with(Int8Kernel::Reference, state, &mut arena);
         for kernel in FAST {
@@ -21,7 +23,28 @@ fn assert_kernels_agree(plan: &Plan<'_>, states: &[[f32; INPUT_LEN]]) {
             assert_eq!(fast, reference, "state {i}, {kernel:?}");
         }
         assert_eq!(plan.forward_i8(state, &mut arena), reference, "state {i}");
+        assert_eq!(packed.forward_i8(state), reference, "state {i}, PackedPlan");
     }
+}
+
+#[test]
+fn kernels_agree_on_the_shipped_model_and_its_recorded_states() {
+    let artifacts = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("artifacts");
+    let blob = std::fs::read(artifacts.join("model.blob")).expect("model.blob");
+    let plan = Plan::from_blob(&blob).expect("the shipped blob loads");
+    let bytes = std::fs::read(artifacts.join("calibration.states")).expect("calibration.states");
+    let states: Vec<[f32; INPUT_LEN]> = civs_model::state::compact_states(&bytes)
+        .expect("whole states")
+        .iter()
+        .map(|compact| {
+            let window = civs_firmware::window::StateWindow::from_compact(compact).expect("valid");
+            let mut input = [0.0; INPUT_LEN];
+            window.write_input(&mut input);
+            input
+        })
+        .collect();
+    assert!(!states.is_empty());
+    assert_kernels_agree(&plan, &states);
 }
 
 /// A state as the simulator builds them: most cells Empty (plane 0), a few of `categories`

@@ -5,7 +5,7 @@
 use std::sync::OnceLock;
 
 use civs_firmware::qnet::format::{self, HEADER_LEN};
-use civs_firmware::qnet::{Arena, Int8Kernel, Plan};
+use civs_firmware::qnet::{Arena, Int8Kernel, PackedPlan, Plan};
 use civs_model::blob::seal_crc;
 use civs_model::state::random_state;
 use proptest::prelude::*;
@@ -45,6 +45,8 @@ fn exercise(bytes: &[u8]) -> bool {
         let fast = plan.forward_i8_with(kernel, &state, &mut arena);
         assert_eq!(fast.raw, reference.raw, "{kernel:?}");
     }
+    let packed = PackedPlan::new(plan).forward_i8(&state);
+    assert_eq!(packed.raw, reference.raw, "PackedPlan");
     let _ = plan.forward_f32(&state, &mut arena);
     true
 }

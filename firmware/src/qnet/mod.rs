@@ -30,9 +30,9 @@ use core::fmt;
 use crate::config::INPUT_LEN;
 use arch::{ACTIONS, CONV1, CONV2, CONV3, FC1, FC2, MAX_TAPS};
 pub use error::{BlobError, QuantIssue};
-pub use packed::PackedPlan;
 use float::FloatLayer;
 use int8::{le_f32, Int8Layer};
+pub use packed::PackedPlan;
 
 /// Quantisation of one activation tensor: `real = scale · (q − zero_point)`.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -190,15 +190,21 @@ impl<'a> PackedPlan<'a> {
 
         let mut taps = [Tap::default(); INPUT_LEN];
         let n = input_taps(input, a0, &mut taps);
-        let acc = self.conv1.accumulate(&CONV1, taps.get(..n).unwrap_or_default());
+        let acc = self
+            .conv1
+            .accumulate(&CONV1, taps.get(..n).unwrap_or_default());
         let mut taps1 = [Tap::default(); CONV1.output_len()];
         let n = self.conv1.requantize(&CONV1, &acc, z(a1), &mut taps1);
 
-        let acc = self.conv2.accumulate(&CONV2, taps1.get(..n).unwrap_or_default());
+        let acc = self
+            .conv2
+            .accumulate(&CONV2, taps1.get(..n).unwrap_or_default());
         let mut taps2 = [Tap::default(); CONV2.output_len()];
         let n = self.conv2.requantize(&CONV2, &acc, z(a2), &mut taps2);
 
-        let acc = self.conv3.accumulate(&CONV3, taps2.get(..n).unwrap_or_default());
+        let acc = self
+            .conv3
+            .accumulate(&CONV3, taps2.get(..n).unwrap_or_default());
         let mut taps3 = [Tap::default(); CONV3.output_len()];
         let n = self.conv3.requantize(&CONV3, &acc, z(a3), &mut taps3);
         // fc1 reads conv3's output flattened C, H, W: input index c · (H · W) + y · W + x.
@@ -215,7 +221,9 @@ impl<'a> PackedPlan<'a> {
             };
         }
 
-        let acc = self.fc1.accumulate(&FC1, taps3.get(..n).unwrap_or_default());
+        let acc = self
+            .fc1
+            .accumulate(&FC1, taps3.get(..n).unwrap_or_default());
         let mut taps4 = [Tap::default(); FC1.output_len()];
         let n = self.fc1.requantize(&FC1, &acc, z(a4), &mut taps4);
 
@@ -225,7 +233,9 @@ impl<'a> PackedPlan<'a> {
             let bias = l5.bias.get(4 * a..4 * a + 4).map_or(0, le_i32);
             let row = l5.weights.get(a * FC2.in_channels..).unwrap_or_default();
             taps4.iter().take(n).fold(bias, |acc, tap| {
-                let w = row.get(usize::from(tap.c)).map_or(0, |&w| i32::from(w as i8));
+                let w = row
+                    .get(usize::from(tap.c))
+                    .map_or(0, |&w| i32::from(w as i8));
                 acc.wrapping_add(i32::from(tap.p) * w)
             })
         });

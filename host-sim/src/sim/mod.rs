@@ -604,7 +604,6 @@ impl<'a> Back<'a> {
         // The stations given to the channel are the connected vehicles, in order.
         for (i, v) in vehicles.iter_mut().enumerate() {
             v.bsms.clear();
-            v.cpms.clear();
             v.received_bits = received_bits.get(i).copied().unwrap_or(0);
         }
         let reads: Vec<bool> = vehicles
@@ -612,6 +611,7 @@ impl<'a> Back<'a> {
             .map(|v| v.brain.reads_received_messages())
             .collect();
         if !reads.iter().any(|&r| r) {
+            vehicles.iter_mut().for_each(|v| v.cpms.clear());
             return;
         }
         // Which transmissions each receiver gets, in transmission order (serial and cheap); then
@@ -633,6 +633,9 @@ impl<'a> Back<'a> {
             }
         }
         let fill = |(receiver, inbox): (&mut Vehicle<'_>, Vec<u32>)| {
+            // Last tick's CPMs are overwritten in place: a CPM's list has room for 64 objects
+            // and carries a few, and a clone would copy all of the room.
+            let mut cpms = 0;
             for tx_index in inbox {
                 let tx_index = tx_index as usize;
                 let from = outgoing.tx_from[tx_index];
@@ -640,11 +643,16 @@ impl<'a> Back<'a> {
                     MessageKind::Bsm => receiver.bsms.push(own_bsm(connected[from], t)),
                     MessageKind::Cpm => {
                         if let Some(cpm) = decided[from].cpm.as_ref() {
-                            receiver.cpms.push(cpm.clone());
+                            match receiver.cpms.get_mut(cpms) {
+                                Some(slot) => copy_cpm(cpm, slot),
+                                None => receiver.cpms.push(cpm.clone()),
+                            }
+                            cpms += 1;
                         }
                     }
                 }
             }
+            receiver.cpms.truncate(cpms);
         };
         vehicles.par_iter_mut().zip(inboxes).for_each(fill);
     }
@@ -666,6 +674,23 @@ impl<'a> Back<'a> {
             self.vehicles.push(vehicle);
         }
     }
+}
+
+/// `*to = from.clone()`, copying only the objects `from` carries.
+fn copy_cpm(from: &Cpm, to: &mut Cpm) {
+    let Cpm {
+        station,
+        tick,
+        pose,
+        speed,
+        sensor_info,
+        objects,
+    } = from;
+    (to.station, to.tick, to.pose) = (*station, *tick, *pose);
+    (to.speed, to.sensor_info) = (*speed, *sensor_info);
+    to.objects.clear();
+    // Cannot fail: both lists have the same capacity.
+    let _ = to.objects.extend_from_slice(objects);
 }
 
 /// What the metrics need of each connected vehicle: the road users behind its detections, ψ.
