@@ -3,13 +3,14 @@
 //!
 //! The int8 pass runs with each kernel set in the same process, so their ratio is measured in
 //! one run: `reference` (one plain dot product per output, the kernels before `int8_wide`),
-//! `blocks` (the host's, what `forward_i8` runs here) and `packed_pairs` (the Cortex-M4F's,
-//! compiled for the host). Two states: a random one (every cell a uniformly drawn category, the
+//! `wide` (the host's, what `forward_i8` runs here) and `packed_pairs` (the Cortex-M4F's,
+//! compiled for the host), and `PackedPlan::forward_i8` (the simulator's: weights prepared once,
+//! every layer scattered from its nonzero inputs). Two states: a random one (every cell a uniformly drawn category, the
 //! densest input) and a sparse one like the simulator's (80 % of cells Empty, three other
 //! categories, the oldest three ticks missing).
 
 use civs_firmware::config::{CELLS, INPUT_LEN, WINDOW};
-use civs_firmware::qnet::{Arena, Int8Kernel, Plan};
+use civs_firmware::qnet::{Arena, Int8Kernel, PackedPlan, Plan};
 use civs_model::state::{input_index, random_state};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
@@ -51,6 +52,12 @@ fn forward(c: &mut Criterion) {
                 b.iter(|| plan.forward_i8_with(kernel, black_box(state), &mut arena))
             });
         }
+    }
+    let packed = Box::new(PackedPlan::new(plan));
+    for (state_name, state) in &states {
+        c.bench_function(&format!("forward_i8/packed_plan/{state_name}"), |b| {
+            b.iter(|| packed.forward_i8(black_box(state)))
+        });
     }
     c.bench_function("forward_f32", |b| {
         b.iter(|| plan.forward_f32(black_box(&states[0].1), &mut arena))

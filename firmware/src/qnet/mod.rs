@@ -7,7 +7,9 @@
 //! - [`Plan::forward_i8`] / [`Plan::forward_f32`] read the input tensor (planes × time × cells,
 //!   `index = (plane * WINDOW + t) * CELLS + cell`, values in [0, 1]) and use an [`Arena`] as
 //!   scratch; the int8 path is pure integer arithmetic after the input quantisation, so the host
-//!   and a Cortex-M4F give the same bits.
+//!   and a Cortex-M4F give the same bits;
+//! - [`PackedPlan`] (hosts): a plan with its weights prepared once for the host's scatter
+//!   kernels, shared by any number of decisions; the same bits as [`Plan::forward_i8`].
 //!
 //! Because the loader refuses any blob whose architecture differs from [`arch::LAYERS`], every
 //! loop bound of the forward passes is a compile-time constant and every section the kernels
