@@ -7,7 +7,9 @@
 //! - [`Plan::forward_i8`] / [`Plan::forward_f32`] read the input tensor (planes × time × cells,
 //!   `index = (plane * WINDOW + t) * CELLS + cell`, values in [0, 1]) and use an [`Arena`] as
 //!   scratch; the int8 path is pure integer arithmetic after the input quantisation, so the host
-//!   and a Cortex-M4F give the same bits.
+//!   and a Cortex-M4F give the same bits;
+//! - [`PackedPlan`] (hosts): a plan with its weights prepared once for the host's scatter
+//!   kernels, shared by any number of decisions; the same bits as [`Plan::forward_i8`].
 //!
 //! Because the loader refuses any blob whose architecture differs from [`arch::LAYERS`], every
 //! loop bound of the forward passes is a compile-time constant and every section the kernels
@@ -21,6 +23,7 @@ mod int8;
 mod int8_m4;
 mod int8_wide;
 mod loader;
+mod packed;
 mod patch;
 pub mod requant;
 
@@ -31,6 +34,7 @@ use arch::{ACTIONS, CONV1, CONV2, CONV3, FC1, FC2, MAX_TAPS};
 pub use error::{BlobError, QuantIssue};
 use float::FloatLayer;
 use int8::{le_f32, Int8Layer};
+pub use packed::PackedPlan;
 
 /// Quantisation of one activation tensor: `real = scale · (q − zero_point)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -218,6 +222,16 @@ impl<'a> Plan<'a> {
             int8: loaded.int8,
             float: loaded.float,
         })
+    }
+
+    /// Whether `other` reads the very same weights (the same blob in memory), so that both give
+    /// the same results on every input.
+    pub fn same_weights(&self, other: &Plan<'_>) -> bool {
+        self.int8
+            .iter()
+            .zip(&other.int8)
+            .all(|(a, b)| core::ptr::eq(a.weights, b.weights) && core::ptr::eq(a.bias, b.bias))
+            && self.header == other.header
     }
 
     /// Whether the blob carries the f32 weights.
