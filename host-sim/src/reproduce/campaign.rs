@@ -17,7 +17,7 @@ use super::artifacts::{Artifacts, CheckpointInfo};
 /// The test map: the paper's Map 2, never trained on.
 pub const MAP: &str = "town02";
 
-/// Seeds the training used (town01 episodes 1–9, the held-out town02 curve 1001, `civs verify`
+/// Seeds the training used (town01 episodes 1–9, the validation runs 1001, `civs verify`
 /// 2001): a campaign refuses them.
 pub const TRAINING_SEEDS: [u64; 11] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 1001, 2001];
 
