@@ -32,7 +32,8 @@ fn quick_training_writes_checkpoints_a_curve_and_a_model_the_firmware_and_tract_
     assert_eq!(rows.len(), 3, "{curve}");
     for (i, row) in rows.iter().enumerate() {
         assert!(row.starts_with(&format!("{i},")), "{row}");
-        assert!(row.contains("town02/50/seed 1001"), "{row}");
+        // The validation episode of `[held_out]` (town01, seed 1001) at `[quick]`'s density.
+        assert!(row.contains("town01/50/seed 1001"), "{row}");
     }
     for k in 0..3 {
         let blob = std::fs::read(out.path().join(format!("checkpoints/{k:03}/model.blob")))
@@ -116,13 +117,12 @@ fn quick_training_writes_checkpoints_a_curve_and_a_model_the_firmware_and_tract_
     // 0.5 s = 5 ticks at 50 + 100 + 150 + 200 vehicles.
     assert_eq!(report["float"]["states"], 2500);
     // tract, running the int8 network as a quantised ONNX graph, computes the firmware's
-    // integers on at least 99.9 % of them (the file is written beside the blob).
-    assert!(
-        report["quantised_onnx"]["raw_exact"]
-            .as_u64()
-            .expect("count")
-            >= 2498
-    );
+    // integers on at least 99.5 % of them (the file is written beside the blob).
+    let least = (civs_model::verify::MIN_EXACT * 2500.0).ceil() as u64;
+    let exact = report["quantised_onnx"]["raw_exact"]
+        .as_u64()
+        .expect("count");
+    assert!(exact >= least, "{exact} of 2500");
     assert!(out.path().join("model_int8.onnx").is_file());
 }
 

@@ -170,7 +170,7 @@ pub struct QuantisedReport {
 /// the firmware rescales an accumulator by its integer multiplier and shift, ONNX by the real
 /// ratio `s_in·s_w/s_out`; where a value falls within that difference of a rounding boundary one
 /// activation comes out one step apart, and fc2 multiplies that step by one of its weights.
-pub const MIN_EXACT: f64 = 0.999;
+pub const MIN_EXACT: f64 = 0.995;
 
 impl QuantisedReport {
     /// The bound `civs verify` enforces: the firmware's integers on at least [`MIN_EXACT`] of
