@@ -67,24 +67,35 @@ pub fn load(onnx: &Path) -> anyhow::Result<Runnable> {
         .map_err(|e| anyhow::anyhow!("tract cannot load {}: {e:?}", onnx.display()))
 }
 
-/// tract's Q-values of one state.
-pub fn tract_q(model: &Runnable, state: &[f32; INPUT_LEN]) -> anyhow::Result<[f32; 2]> {
+/// The two values of the first output of `model` (`what` names the graph in errors) for one state.
+fn first_output<T: Datum + Copy>(
+    model: &Runnable,
+    state: &[f32; INPUT_LEN],
+    what: &str,
+) -> anyhow::Result<[T; 2]> {
     let input = tract_ndarray::Array4::from_shape_vec((1, PLANES, WINDOW, CELLS), state.to_vec())
         .context("state shape")?;
     let out = model
         .run(tvec!(Tensor::from(input).into()))
-        .map_err(|e| anyhow::anyhow!("tract failed: {e:?}"))?;
-    let first = out.first().context("the ONNX model has no output")?;
+        .map_err(|e| anyhow::anyhow!("tract failed on {what}: {e:?}"))?;
+    let first = out
+        .first()
+        .with_context(|| format!("{what} has no output"))?;
     let view = first
-        .to_plain_array_view::<f32>()
-        .map_err(|e| anyhow::anyhow!("the ONNX output is not f32: {e:?}"))?;
-    let v: Vec<f32> = view.iter().copied().collect();
+        .to_plain_array_view::<T>()
+        .map_err(|e| anyhow::anyhow!("{what}'s output is not {:?}: {e:?}", T::datum_type()))?;
+    let v: Vec<T> = view.iter().copied().collect();
     anyhow::ensure!(
         v.len() == 2,
-        "the ONNX output has {} values, not 2",
+        "{what}'s output has {} values, not 2",
         v.len()
     );
     Ok([v[0], v[1]])
+}
+
+/// tract's Q-values of one state.
+pub fn tract_q(model: &Runnable, state: &[f32; INPUT_LEN]) -> anyhow::Result<[f32; 2]> {
+    first_output(model, state, "the ONNX model")
 }
 
 /// Run the checks of the module docs on `states`.
@@ -191,18 +202,7 @@ pub fn load_bytes(onnx: &[u8]) -> anyhow::Result<Runnable> {
 
 /// tract's `raw` accumulators of one state through the quantised graph.
 pub fn tract_raw(model: &Runnable, state: &[f32; INPUT_LEN]) -> anyhow::Result<[i32; 2]> {
-    let input = tract_ndarray::Array4::from_shape_vec((1, PLANES, WINDOW, CELLS), state.to_vec())
-        .context("state shape")?;
-    let out = model
-        .run(tvec!(Tensor::from(input).into()))
-        .map_err(|e| anyhow::anyhow!("tract failed on the quantised ONNX: {e:?}"))?;
-    let raw = out.first().context("the quantised ONNX has no output")?;
-    let view = raw
-        .to_plain_array_view::<i32>()
-        .map_err(|e| anyhow::anyhow!("the quantised ONNX's raw output is not int32: {e:?}"))?;
-    let v: Vec<i32> = view.iter().copied().collect();
-    anyhow::ensure!(v.len() == 2, "raw has {} values, not 2", v.len());
-    Ok([v[0], v[1]])
+    first_output(model, state, "the quantised ONNX")
 }
 
 /// Run the quantised graph of `blob` through tract on `states` against the firmware's int8 path.
