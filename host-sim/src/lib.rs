@@ -21,6 +21,7 @@ pub mod reproduce;
 pub mod sensors;
 pub mod sim;
 pub mod sumo;
+pub mod tick;
 pub mod traffic;
 #[cfg(feature = "train")]
 pub mod train_cmd;

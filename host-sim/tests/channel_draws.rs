@@ -45,7 +45,7 @@ fn empirical_reception_matches_p_within_binomial_tolerance() {
         for d in out
             .deliveries
             .iter()
-            .filter(|d| stations[d.station() as usize].id == 0)
+            .filter(|d| stations[d.station().get()].id == 0)
         {
             trials += 1;
             received += d.delivered() as u32;
@@ -105,7 +105,7 @@ fn outcomes(channel: &Channel, tick: u32, txs: &[Transmission], stations: &[Stat
             let t = txs[tx_index];
             (
                 t.sender,
-                stations[d.station() as usize].id,
+                stations[d.station().get()].id,
                 t.kind,
                 d.delivered(),
                 d.distance_m.to_bits(),

@@ -91,7 +91,7 @@ fn a_sender_with_a_bsm_and_a_cpm_counts_once_in_lambda() {
     // Both messages reach station 0, never the sender itself.
     let receivers: Vec<(usize, u32)> = out
         .with_tx_index()
-        .map(|(tx_index, d)| (tx_index, stations[d.station() as usize].id))
+        .map(|(tx_index, d)| (tx_index, stations[d.station().get()].id))
         .collect();
     assert_eq!(receivers, vec![(0, 0), (1, 0)]);
     assert_eq!(
@@ -123,7 +123,7 @@ fn range_is_cut_at_300_m_inclusive() {
     let got: Vec<(u32, f32)> = out
         .deliveries
         .iter()
-        .map(|d: &Delivery| (stations[d.station() as usize].id, d.distance_m))
+        .map(|d: &Delivery| (stations[d.station().get()].id, d.distance_m))
         .collect();
     // (212.2, 212.2) is 300.096 m away: out.
     assert_eq!(got.len(), 2, "{got:?}");
@@ -155,7 +155,7 @@ fn interference_is_counted_out_to_500_m_inclusive() {
     assert!(out
         .deliveries
         .iter()
-        .all(|d| stations[d.station() as usize].id != 0));
+        .all(|d| stations[d.station().get()].id != 0));
 }
 
 #[test]
@@ -204,7 +204,7 @@ fn receivers_and_distances_are_the_same_when_every_station_is_in_range() {
         let out = channel().tick(3, &txs, stations);
         out.with_tx_index()
             .map(|(k, d)| {
-                let receiver = stations[d.station() as usize].id;
+                let receiver = stations[d.station().get()].id;
                 (k, receiver, d.distance_m, d.delivered())
             })
             .filter(|&(_, receiver, _, _)| receiver != 99)

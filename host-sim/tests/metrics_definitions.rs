@@ -8,10 +8,9 @@
 //! Within 75 m: of A → B (50), C (70); of B → A (50), C (20), D (50); of E → nobody.
 
 use civs_firmware::messages::Pose;
-use civs_sim::channel::Delivery;
-use civs_sim::metrics::{
-    MessageReceptions, Metrics, MetricsConfig, SentCpm, TickInput, VehicleTick,
-};
+use civs_sim::channel::{Delivery, MessageKind, StationIndex, TickOutcome};
+use civs_sim::metrics::{Metrics, MetricsConfig, TickInput, TickRow};
+use civs_sim::tick::{Aired, Message, SentCpm, StationTick, TickRecord};
 use civs_sim::world::{Agent, AgentKind};
 
 fn agent(id: u32, kind: AgentKind, x: f32) -> Agent {
@@ -40,82 +39,94 @@ fn world() -> Vec<Agent> {
     ]
 }
 
-fn vehicle(id: u32, detected: &[u32], psi: u8) -> VehicleTick {
-    VehicleTick {
+/// A connected vehicle that sends no CPM (the metrics read no position of a station).
+fn vehicle(id: u32, detected: &[u32], psi: u8) -> StationTick {
+    StationTick {
         id,
+        position: (0.0, 0.0),
         detected: detected.to_vec(),
         psi,
-        sent: false,
+        cpm: None,
     }
 }
 
-/// The stations the channel was given in the busy tick, by index: the three connected vehicles
-/// and a receiver 9 that is none of them.
+/// The stations of the busy tick, by index: the three connected vehicles; index 3 names a
+/// receiver 9 that is none of them (a reception beyond the stations counts for the PRR only).
 const STATIONS: [u32; 4] = [1, 2, 5, 9];
 
 /// An attempt at `receiver` (a station id of [`STATIONS`]), `distance_m` from the sender (the
 /// metrics read nothing else).
 fn rx(receiver: u32, distance_m: f32, delivered: bool) -> Delivery {
     let station = STATIONS.iter().position(|&id| id == receiver).unwrap();
-    Delivery::new(station as u32, distance_m, delivered)
+    Delivery::new(StationIndex::new(station as u32), distance_m, delivered)
+}
+
+/// A message from the station of id `sender` (of [`STATIONS`]).
+fn message(sender: u32, kind: MessageKind) -> Message {
+    let from = STATIONS.iter().position(|&id| id == sender).unwrap();
+    Message {
+        from: StationIndex::new(from as u32),
+        kind,
+        bits: 8,
+    }
+}
+
+/// Account one tick of `stations` whose `messages` had the given receptions, at `channel_load`.
+fn record(
+    metrics: &mut Metrics,
+    agents: &[Agent],
+    tick: u32,
+    stations: Vec<StationTick>,
+    messages: Vec<(Message, Vec<Delivery>)>,
+    channel_load: f64,
+) -> TickRow {
+    let mut outcome = TickOutcome {
+        mean_load: channel_load,
+        ..TickOutcome::default()
+    };
+    for (_, receptions) in &messages {
+        outcome.starts.push(outcome.deliveries.len());
+        outcome.deliveries.extend_from_slice(receptions);
+    }
+    outcome.starts.push(outcome.deliveries.len());
+    let record = TickRecord {
+        tick,
+        stations: stations.into_iter().collect(),
+        messages: messages.into_iter().map(|(m, _)| m).collect(),
+    };
+    let aired = Aired {
+        record: &record,
+        outcome: &outcome,
+    };
+    metrics.record_tick(&TickInput { agents, aired })
 }
 
 /// Tick 0: A sees nothing, B sees D and C and sends a CPM with both (121 + 2 × 35 = 191 bytes),
 /// delivered to A (50 m), lost at E (260 m), and an attempt at 310 m (beyond the PRR range).
 /// BSMs: B's reaches A; A's is lost at B.
-fn busy_tick(metrics: &mut Metrics, agents: &[Agent]) -> civs_sim::metrics::TickRow {
-    let vehicles = [
-        vehicle(1, &[], 2),
-        vehicle(2, &[4, 3], 1),
-        vehicle(5, &[], 1),
+fn busy_tick(metrics: &mut Metrics, agents: &[Agent]) -> TickRow {
+    let b = StationTick {
+        cpm: Some(SentCpm {
+            bytes: 191,
+            objects: 2,
+            agents: vec![4, 3],
+        }),
+        ..vehicle(2, &[4, 3], 1)
+    };
+    let stations = vec![vehicle(1, &[], 2), b, vehicle(5, &[], 1)];
+    let b_cpm = vec![rx(1, 50.0, true), rx(5, 260.0, false), rx(9, 310.0, false)];
+    let (b_bsm, a_bsm) = (vec![rx(1, 50.0, true)], vec![rx(2, 50.0, false)]);
+    let messages = vec![
+        (message(2, MessageKind::Cpm), b_cpm),
+        (message(2, MessageKind::Bsm), b_bsm),
+        (message(1, MessageKind::Bsm), a_bsm),
     ];
-    let cpms = [SentCpm {
-        sender: 2,
-        bytes: 191,
-        objects: 2,
-        agents: vec![4, 3],
-    }];
-    let b_cpm = [rx(1, 50.0, true), rx(5, 260.0, false), rx(9, 310.0, false)];
-    let (b_bsm, a_bsm) = ([rx(1, 50.0, true)], [rx(2, 50.0, false)]);
-    let messages = [
-        MessageReceptions {
-            sender: 2,
-            cpm: Some(0),
-            receptions: &b_cpm,
-        },
-        MessageReceptions {
-            sender: 2,
-            cpm: None,
-            receptions: &b_bsm,
-        },
-        MessageReceptions {
-            sender: 1,
-            cpm: None,
-            receptions: &a_bsm,
-        },
-    ];
-    metrics.record_tick(&TickInput {
-        tick: 0,
-        agents,
-        vehicles: &vehicles,
-        cpms: &cpms,
-        messages: &messages,
-        stations: &STATIONS,
-        channel_load: 0.25,
-    })
+    record(metrics, agents, 0, stations, messages, 0.25)
 }
 
-fn quiet_tick(metrics: &mut Metrics, agents: &[Agent], tick: u32) -> civs_sim::metrics::TickRow {
-    let vehicles = [vehicle(1, &[], 1), vehicle(2, &[], 1), vehicle(5, &[], 1)];
-    metrics.record_tick(&TickInput {
-        tick,
-        agents,
-        vehicles: &vehicles,
-        cpms: &[],
-        messages: &[],
-        stations: &[],
-        channel_load: 0.0,
-    })
+fn quiet_tick(metrics: &mut Metrics, agents: &[Agent], tick: u32) -> TickRow {
+    let vehicles = vec![vehicle(1, &[], 1), vehicle(2, &[], 1), vehicle(5, &[], 1)];
+    record(metrics, agents, tick, vehicles, Vec::new(), 0.0)
 }
 
 #[test]
@@ -209,16 +220,8 @@ fn a_vehicle_that_leaves_takes_its_knowledge_and_counts_no_more() {
     busy_tick(&mut m, &agents);
     // Tick 1: A has left the traffic; B and E remain, nobody detects anything.
     let remaining: Vec<Agent> = agents.iter().copied().filter(|a| a.id != 1).collect();
-    let vehicles = [vehicle(2, &[], 1), vehicle(5, &[], 1)];
-    let row = m.record_tick(&TickInput {
-        tick: 1,
-        agents: &remaining,
-        vehicles: &vehicles,
-        cpms: &[],
-        messages: &[],
-        stations: &[],
-        channel_load: 0.0,
-    });
+    let vehicles = vec![vehicle(2, &[], 1), vehicle(5, &[], 1)];
+    let row = record(&mut m, &remaining, 1, vehicles, Vec::new(), 0.0);
     // B's ground truth: C and D (A is gone) = 2, none known.
     assert_eq!(row.detection_ratio, Some(0.0));
     assert_eq!(row.connected, 2);
@@ -245,22 +248,14 @@ fn knowledge_of_a_road_user_that_left_passes_to_no_newcomer() {
     // tick 10, when C's record has left the window, a third one, G (7), joins them there.
     let f = agent(6, AgentKind::Pedestrian, 70.0);
     let g = agent(7, AgentKind::Pedestrian, 70.0);
-    let vehicles = [vehicle(1, &[], 1), vehicle(2, &[], 1), vehicle(5, &[], 1)];
+    let vehicles = vec![vehicle(1, &[], 1), vehicle(2, &[], 1), vehicle(5, &[], 1)];
     for t in 1..=12 {
         let mut now: Vec<Agent> = agents.iter().copied().filter(|a| a.id != 3).collect();
         now.push(f);
         if t >= 10 {
             now.push(g);
         }
-        let row = m.record_tick(&TickInput {
-            tick: t,
-            agents: &now,
-            vehicles: &vehicles,
-            cpms: &[],
-            messages: &[],
-            stations: &[],
-            channel_load: 0.0,
-        });
+        let row = record(&mut m, &now, t, vehicles.clone(), Vec::new(), 0.0);
         // A's CPM knowledge was of C only: nobody knows F or G, whatever A's memory holds.
         assert_eq!(row.detection_ratio, Some(0.0), "tick {t}");
         // Through V2X A still knows B (heard at tick 0) until tick 9: 1 of A 2 + B 3 (+ 2 with G).

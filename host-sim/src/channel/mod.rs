@@ -145,6 +145,31 @@ pub struct Station {
     pub position: Point,
 }
 
+/// A station's index in the stations slice given to [`Channel::tick`]: the receiver a
+/// [`Delivery`] names, and the index of the tick's per-station values ([`crate::tick`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct StationIndex(u32);
+
+impl StationIndex {
+    /// The station at position `i` of the tick's stations.
+    #[inline]
+    pub const fn new(i: u32) -> Self {
+        StationIndex(i)
+    }
+
+    /// The position, for indexing a slice in station order.
+    #[inline]
+    pub const fn get(self) -> usize {
+        self.0 as usize
+    }
+}
+
+impl std::fmt::Display for StationIndex {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "station #{}", self.0)
+    }
+}
+
 /// One (transmission, receiver in range) pair and its outcome, in 8 bytes: the transmission is
 /// the group the record sits in ([`TickOutcome::starts`]), the receiver its index in the stations
 /// slice given to [`Channel::tick`] (its id is that station's [`Station::id`]).
@@ -159,13 +184,14 @@ pub struct Delivery {
 const _: () = assert!(std::mem::size_of::<Delivery>() == 8);
 
 impl Delivery {
-    /// An attempt at the station of index `station` (below 2³¹), `distance_m` from the sender.
+    /// An attempt at `station` (an index below 2³¹), `distance_m` from the sender.
     ///
     /// # Panics
     ///
-    /// If `station` is 2³¹ or more.
+    /// If the station's index is 2³¹ or more.
     #[inline]
-    pub fn new(station: u32, distance_m: f32, delivered: bool) -> Self {
+    pub fn new(station: StationIndex, distance_m: f32, delivered: bool) -> Self {
+        let StationIndex(station) = station;
         assert!(station < 1 << 31, "station index {station} out of range");
         Delivery {
             packed: (station << 1) | u32::from(delivered),
@@ -182,10 +208,10 @@ impl Delivery {
         }
     }
 
-    /// Receiver's index in the stations slice given to [`Channel::tick`].
+    /// The receiver: its index in the stations slice given to [`Channel::tick`].
     #[inline]
-    pub fn station(self) -> u32 {
-        self.packed >> 1
+    pub fn station(self) -> StationIndex {
+        StationIndex(self.packed >> 1)
     }
 
     /// Whether it was received.
@@ -405,13 +431,13 @@ impl Channel {
                         }));
                         for (i, (st, &distance_m)) in stations.iter().zip(&*distances).enumerate() {
                             if st.id != id {
-                                near.push(Delivery::new(i as u32, distance_m, false));
+                                near.push(Delivery::new(StationIndex(i as u32), distance_m, false));
                             }
                         }
                     } else {
                         receivers.for_each_within(p, cfg.range_m, scratch, |i, d2| {
                             if stations[i as usize].id != id {
-                                near.push(Delivery::new(i, d2.sqrt() as f32, false));
+                                near.push(Delivery::new(StationIndex(i), d2.sqrt() as f32, false));
                             }
                         });
                     }
@@ -431,7 +457,7 @@ impl Channel {
         }
         out.starts.push(total);
         // Every element is overwritten below: last tick's stay in place of a fresh fill.
-        let blank = Delivery::new(0, 0.0, false);
+        let blank = Delivery::new(StationIndex(0), 0.0, false);
         out.deliveries.truncate(total);
         out.deliveries.resize(total, blank);
         let mut slices: Vec<&mut [Delivery]> = Vec::with_capacity(transmissions.len());
@@ -467,7 +493,7 @@ impl Channel {
                     let near = &in_range[tx_slot[tx_index] as usize];
                     let size = u64::from(t.bits);
                     for (d, &undrawn) in slice.iter_mut().zip(near) {
-                        let i = undrawn.station() as usize;
+                        let i = undrawn.station().get();
                         let (receiver, threshold) = receiving[i];
                         let delivered = stream.bits(t.sender, receiver) < threshold;
                         *d = undrawn.drawn(delivered);

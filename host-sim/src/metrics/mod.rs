@@ -50,7 +50,8 @@ pub use summary::{AgeOfInformation, DistanceBin, MetricsSummary};
 use crate::ids::IdIndex;
 use history::{or_into, set_bit, Slots, TickHistory};
 
-use crate::channel::Delivery;
+use crate::channel::{Delivery, MessageKind};
+use crate::tick::{Aired, Message, PerStation};
 use crate::world::{Agent, AgentKind};
 
 /// Network-load levels ψ (`DESIGN.md` §1: 1 = no neighbours … 5 = congested).
@@ -81,64 +82,15 @@ impl Default for MetricsConfig {
     }
 }
 
-/// One connected vehicle at one tick, as the metrics see it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct VehicleTick {
-    /// Station id (= agent id).
-    pub id: u32,
-    /// Ids of the agents its own cameras detect this tick (ground truth behind the detections).
-    pub detected: Vec<u32>,
-    /// Its network-load level ψ this tick, 1–5.
-    pub psi: u8,
-    /// Whether it sent a CPM this tick (a Transmit, for `drl`).
-    pub sent: bool,
-}
-
-/// A CPM sent this tick.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SentCpm {
-    /// Sender station id.
-    pub sender: u32,
-    /// Size on air, bytes.
-    pub bytes: u32,
-    /// Number of object records (obstacles included).
-    pub objects: u32,
-    /// Ground-truth agent ids behind its objects (street furniture left out).
-    pub agents: Vec<u32>,
-}
-
-/// One message sent this tick and every attempt to receive it.
-#[derive(Clone, Copy, Debug)]
-pub struct MessageReceptions<'a> {
-    /// Sender station id.
-    pub sender: u32,
-    /// `Some(i)`: the message is the CPM `cpms[i]` of the tick; `None`: a BSM.
-    pub cpm: Option<usize>,
-    /// One attempt per receiver within range, as the channel made them: the receiver
-    /// ([`Delivery::station`], an index into [`TickInput::stations`]), `distance_m` and
-    /// whether it was delivered.
-    pub receptions: &'a [Delivery],
-}
-
 /// Everything the metrics need from one tick.
 #[derive(Clone, Copy, Debug)]
 pub struct TickInput<'a> {
-    /// The tick.
-    pub tick: u32,
     /// Every road user's ground truth at this tick.
     pub agents: &'a [Agent],
-    /// The connected vehicles present this tick.
-    pub vehicles: &'a [VehicleTick],
-    /// The CPMs sent this tick.
-    pub cpms: &'a [SentCpm],
-    /// Every message sent (BSMs and CPMs) with its attempted receptions.
-    pub messages: &'a [MessageReceptions<'a>],
-    /// The station ids of the receivers, by the station index the receptions name
-    /// ([`Delivery::station`]): the stations the channel was given. A reception naming an index
-    /// beyond them counts for the PRR only, like one at a station that is no connected vehicle.
-    pub stations: &'a [u32],
-    /// The channel load λ·s/(γ·τ) of this tick.
-    pub channel_load: f64,
+    /// The tick's stations (the connected vehicles present) and messages, with the channel's
+    /// outcome: its deliveries and the tick's channel load λ·s/(γ·τ). A station that is no agent
+    /// of the tick counts for the PRR only.
+    pub aired: Aired<'a>,
 }
 
 /// One row of `ticks.csv`.
@@ -256,7 +208,10 @@ impl Metrics {
     /// Account one tick: first this tick's deliveries update what each receiver knows, then every
     /// connected vehicle is evaluated against the ground truth.
     pub fn record_tick(&mut self, input: &TickInput<'_>) -> TickRow {
-        let t = input.tick;
+        let (record, outcome) = (input.aired.record, input.aired.outcome);
+        let t = record.tick;
+        let channel_load = outcome.mean_load;
+        let cpms = record.cpms().count();
         // Knowledge older than the window goes; a vehicle that left the traffic is simply no
         // longer evaluated.
         let w = self.config.window_ticks;
@@ -278,18 +233,18 @@ impl Metrics {
             tick: t,
             time_s: summary::round6(f64::from(t + 1) * crate::TICK_S),
             agents: input.agents.len(),
-            connected: input.vehicles.len(),
-            cpms: input.cpms.len(),
+            connected: record.stations.len(),
+            cpms,
             objects: 0,
             cpm_bytes: 0,
             cpm_receptions: tally.bins.iter().map(|b| b.0).sum(),
             cpm_delivered: tally.bins.iter().map(|b| b.1).sum(),
-            channel_load: summary::round6(input.channel_load),
+            channel_load: summary::round6(channel_load),
             detection_ratio: None,
             ear: None,
             mean_psi: None,
         };
-        for cpm in input.cpms {
+        for (_, cpm) in record.cpms() {
             row.objects += u64::from(cpm.objects);
             row.cpm_bytes += u64::from(cpm.bytes);
         }
@@ -314,23 +269,23 @@ impl Metrics {
         self.known_now += known_now;
         self.ear_known += ear_known;
         let mut psi_sum = 0u64;
-        for v in input.vehicles {
+        for v in &record.stations {
             let level = usize::from(v.psi.clamp(1, PSI_LEVELS as u8)) - 1;
             self.psi[level] += 1;
-            self.psi_sent[level] += u64::from(v.sent);
+            self.psi_sent[level] += u64::from(v.cpm.is_some());
             psi_sum += u64::from(v.psi);
         }
         self.ticks += 1;
-        self.vehicle_ticks += input.vehicles.len() as u64;
-        if !input.vehicles.is_empty() {
+        self.vehicle_ticks += record.stations.len() as u64;
+        if !record.stations.is_empty() {
             self.ticks_with_vehicles += 1;
-            self.channel_load_sum += input.channel_load;
-            self.channel_load_max = self.channel_load_max.max(input.channel_load);
+            self.channel_load_sum += channel_load;
+            self.channel_load_max = self.channel_load_max.max(channel_load);
             row.mean_psi = Some(summary::round6(
-                psi_sum as f64 / input.vehicles.len() as f64,
+                psi_sum as f64 / record.stations.len() as f64,
             ));
         }
-        self.cpms += input.cpms.len() as u64;
+        self.cpms += cpms as u64;
         self.objects += row.objects;
         self.cpm_bytes += row.cpm_bytes;
         row.detection_ratio = ratio(known_now, truth).map(summary::round6);
@@ -356,44 +311,37 @@ impl Metrics {
     /// agents of the tick (CPM objects that are none are ignored), heard from senders that are
     /// connected vehicles and agents of the tick.
     fn deliveries(&self, input: &TickInput<'_>, slot_by_id: &IdIndex) -> (TickHistory, Tally) {
-        let mut history = TickHistory::new(input.tick, self.slots.len());
+        let record = input.aired.record;
+        let mut history = TickHistory::new(record.tick, self.slots.len());
         let words = history.words();
-        let station_slot = IdIndex::from_pairs(
-            input
-                .vehicles
-                .iter()
-                .filter_map(|v| slot_by_id.get(v.id).map(|s| (v.id, s as u32))),
-        );
-        // The receivers' slots by station index (`NONE`, a slot past every row, for those whose
-        // knowledge is not kept): one id lookup per station, not per reception.
+        // The stations' slots (`NONE`, a slot past every row, for those whose knowledge is not
+        // kept: no agent of the tick): one id lookup per station, not per reception.
         const NONE: u32 = u32::MAX;
-        let receiver_slot: Vec<u32> = input
-            .stations
-            .iter()
-            .map(|&id| station_slot.get(id).map_or(NONE, |s| s as u32))
-            .collect();
+        let station_slot: PerStation<u32> =
+            (record.stations).map(|v| slot_by_id.get(v.id).map_or(NONE, |s| s as u32));
+        let messages: Vec<(&Message, &[Delivery])> = input.aired.messages().collect();
         // Per message, the receivers (as slots) it reached; in parallel over messages, each
         // filling its own row, the tallies summed (integers: the split does not matter). One
         // pass over each message's receptions.
         let bins = self.bins_attempted.len();
-        let mut reached = vec![0u64; input.messages.len() * words];
+        let mut reached = vec![0u64; messages.len() * words];
         let tally = reached
             .par_chunks_mut(words)
-            .zip(input.messages.par_iter())
+            .zip(messages.par_iter())
             .fold(
                 || Tally::new(bins),
-                |mut tally, (row, m)| {
+                |mut tally, (row, &(m, receptions))| {
                     // No branch on the (coin-flip) outcome.
                     let mut reach = |d: &Delivery| {
-                        let slot = receiver_slot.get(d.station() as usize).copied();
+                        let slot = station_slot.get(d.station()).copied();
                         let slot = slot.unwrap_or(NONE) as usize;
                         if let Some(word) = row.get_mut(slot / 64) {
                             *word |= u64::from(d.delivered()) << (slot % 64);
                         }
                     };
-                    if m.cpm.is_some() {
+                    if m.kind == MessageKind::Cpm {
                         let last = tally.bins.len().saturating_sub(1);
-                        for d in m.receptions {
+                        for d in receptions {
                             reach(d);
                             if let Some(bin) = self.bin(d.distance_m, last) {
                                 if let Some((attempted, delivered)) = tally.bins.get_mut(bin) {
@@ -404,7 +352,7 @@ impl Metrics {
                         }
                     } else {
                         let range = self.config.prr_range_m;
-                        for d in m.receptions {
+                        for d in receptions {
                             reach(d);
                             let within = d.distance_m <= range;
                             tally.bsm_attempted += u64::from(within);
@@ -415,11 +363,11 @@ impl Metrics {
                 },
             )
             .reduce(|| Tally::new(bins), Tally::merge);
-        for (m, receivers) in input.messages.iter().zip(reached.chunks_exact(words)) {
-            if let Some(sender) = station_slot.get(m.sender) {
-                history.add_heard(sender, receivers);
+        for (&(m, _), receivers) in messages.iter().zip(reached.chunks_exact(words)) {
+            if let Some(&sender) = station_slot.get(m.from).filter(|&&s| s != NONE) {
+                history.add_heard(sender as usize, receivers);
             }
-            if let Some(cpm) = m.cpm.and_then(|i| input.cpms.get(i)) {
+            if let Some(cpm) = record.cpm_of(m) {
                 for &a in &cpm.agents {
                     if let Some(slot) = slot_by_id.get(a) {
                         history.add_known(slot, receivers);
@@ -441,7 +389,8 @@ impl Metrics {
         slot_by_id: &IdIndex,
     ) -> Vec<PairCounts> {
         let r2 = self.config.eval_radius_m * self.config.eval_radius_m;
-        let t = input.tick;
+        let record = input.aired.record;
+        let t = record.tick;
         let window = self.aoi.len();
         let words = self.slots.len().div_ceil(64).max(1);
         // Newest first, with their age at this tick.
@@ -455,9 +404,9 @@ impl Metrics {
         // with their position and slot; and per agent slot, the egos whose own cameras detect
         // it this tick (ids that are no agent of the tick match none).
         let current = IdIndex::new(input.agents.iter().map(|a| a.id));
-        let mut egos: Vec<(f32, f32, u32, usize)> = Vec::with_capacity(input.vehicles.len());
+        let mut egos: Vec<(f32, f32, u32, usize)> = Vec::with_capacity(record.stations.len());
         let mut own = vec![0u64; self.slots.len() * words];
-        for v in input.vehicles {
+        for v in &record.stations {
             let (Some(i), Some(ego_slot)) = (current.get(v.id), slot_by_id.get(v.id)) else {
                 continue;
             };

@@ -172,7 +172,7 @@ impl UniformGrid {
     /// Builds a grid over points on the cells of `lattice`: the same cell side, the origin moved
     /// by whole cells, so this grid's cell `(ix, iy)` is `lattice`'s cell `(ix + dx, iy + dy)`
     /// (extended beyond its bounds as needed); returns the grid and `(dx, dy)`. `None` when the
-    /// points would need more than [`MAX_CELLS_PER_AXIS`] cells along an axis (stray
+    /// points would need more than `MAX_CELLS_PER_AXIS` cells along an axis (stray
     /// coordinates): then [`from_points`](Self::from_points) is the fallback.
     pub fn from_points_on(lattice: &UniformGrid, points: &[Point]) -> Option<(Self, (i64, i64))> {
         let finite = |p: &&Point| p.0.is_finite() && p.1.is_finite();

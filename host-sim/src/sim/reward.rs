@@ -21,11 +21,8 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::channel::TickOutcome;
 use crate::ids::IdMap;
-use crate::metrics::VehicleTick;
-
-use super::Outgoing;
+use crate::tick::{Aired, PerStation, StationIndex, TickRecord};
 
 /// The reward's weights (`[reward]` of the training configuration).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -88,14 +85,14 @@ impl RewardConfig {
 /// Per connected vehicle: the last tick its cameras detected each road user (τ_ω of Eq. 7).
 pub type LastDetected = IdMap<u32, u32>;
 
-/// Record tick `t`'s detections into every vehicle's `last`, forgetting sightings older than W.
+/// Record the tick's detections into every station's `last`, forgetting sightings older than W.
 pub fn note_detections(
     cfg: &RewardConfig,
-    t: u32,
-    vehicles: &[VehicleTick],
-    last: &mut [&mut LastDetected],
+    record: &TickRecord,
+    last: &mut PerStation<&mut LastDetected>,
 ) {
-    for (v, memory) in vehicles.iter().zip(last.iter_mut()) {
+    let t = record.tick;
+    for (v, memory) in record.stations.iter().zip(last.iter_mut()) {
         memory.retain(|_, &mut tau| t.saturating_sub(tau) <= cfg.window_ticks);
         for &id in &v.detected {
             memory.insert(id, t);
@@ -103,36 +100,36 @@ pub fn note_detections(
     }
 }
 
-/// Every connected vehicle's reward of tick `t` (0 for those that sent no CPM), in the order of
-/// `vehicles`, from the tick's transmissions and their deliveries. `last[β]` must already hold
-/// tick `t`'s detections ([`note_detections`]).
+/// Every station's reward of the tick (0 for those that sent no CPM), from its CPM's deliveries.
+/// `last[β]` must already hold the tick's detections ([`note_detections`]).
 pub(super) fn rewards(
     cfg: &RewardConfig,
-    t: u32,
-    vehicles: &[VehicleTick],
-    last: &[&LastDetected],
-    outgoing: &Outgoing,
-    outcome: &TickOutcome,
-) -> Vec<f32> {
+    aired: Aired<'_>,
+    last: &PerStation<&LastDetected>,
+) -> PerStation<f32> {
+    let record = aired.record;
+    let t = record.tick;
     // Θ_t,ω: CPMs of the tick reporting each road user.
     let mut theta: IdMap<u32, u32> = IdMap::default();
-    for cpm in &outgoing.cpms {
+    for (_, cpm) in record.cpms() {
         for &a in &cpm.agents {
             *theta.entry(a).or_insert(0) += 1;
         }
     }
-    let per_tx: Vec<(usize, f32)> = (0..outgoing.tx.len())
+    let per_tx: Vec<(StationIndex, f32)> = (0..record.messages.len())
         .into_par_iter()
         .filter_map(|k| {
-            let cpm = outgoing.cpms.get(outgoing.tx_cpm[k]?)?;
-            let alpha = outgoing.tx_from[k];
+            let (message, receptions) = aired.message(k)?;
+            let cpm = record.cpm_of(message)?;
+            let alpha = message.from;
             let mut sum = 0.0f64;
-            for d in outcome.of(k) {
-                let beta = d.station() as usize;
+            for d in receptions {
+                let beta = d.station();
                 if !d.delivered() || beta == alpha {
                     continue;
                 }
-                let (Some(receiver), Some(memory)) = (vehicles.get(beta), last.get(beta)) else {
+                let (Some(receiver), Some(memory)) = (record.stations.get(beta), last.get(beta))
+                else {
                     continue;
                 };
                 let c = f64::from(receiver.psi);
@@ -159,7 +156,7 @@ pub(super) fn rewards(
             Some((alpha, (sum * f64::from(cfg.scale)) as f32))
         })
         .collect();
-    let mut out = vec![0.0f32; vehicles.len()];
+    let mut out = record.stations.map(|_| 0.0f32);
     for (alpha, r) in per_tx {
         if let Some(slot) = out.get_mut(alpha) {
             *slot += r;

@@ -1,7 +1,14 @@
 //! Unit tests of the loop's helpers.
 
+use super::back::truth_of;
+use super::obu::psi_level;
 use super::*;
-use civs_firmware::messages::{ObjectClass, ObjectList, PerceivedObject, Pose};
+use crate::channel::{Delivery, MessageKind, StationIndex};
+use crate::sensors::{Detection, Truth};
+use crate::tick::{Aired, Message, SentCpm, StationTick, TickRecord};
+use civs_firmware::config::ObuConfig;
+use civs_firmware::congestion;
+use civs_firmware::messages::{Bsm, Cpm, ObjectClass, ObjectList, PerceivedObject, Pose};
 
 #[test]
 fn psi_from_received_bits_matches_the_firmware_estimate() {
@@ -78,60 +85,59 @@ fn cpm_objects_map_back_to_the_senders_ground_truth_in_any_order() {
 /// A tick of three connected vehicles (stations 0, 1, 2 = ids 10, 11, 12): vehicle 10 sends a
 /// CPM reporting road users 100 and 101, vehicle 12 one reporting 101. Vehicle 10's CPM reaches
 /// 11 (delivered) and 12 (lost); 12's reaches 10 and 11 (both delivered).
-fn reward_tick() -> (Vec<VehicleTick>, Outgoing, TickOutcome) {
-    let vehicle = |id, detected: &[u32], psi| VehicleTick {
-        id,
-        detected: detected.to_vec(),
-        psi,
-        sent: false,
-    };
-    // 11 sees 100 now; 10 and 12 see nothing of interest.
-    let vehicles = vec![
-        vehicle(10, &[], 3),
-        vehicle(11, &[100], 2),
-        vehicle(12, &[], 5),
-    ];
-    let tx = |sender, kind| Transmission {
-        sender,
-        position: (0.0, 0.0),
-        kind,
-        bits: 8,
-    };
-    let cpm = |sender, agents: &[u32]| SentCpm {
-        sender,
+fn reward_tick(tick: u32) -> (TickRecord, TickOutcome) {
+    let cpm = |agents: &[u32]| SentCpm {
         bytes: 1,
         objects: agents.len() as u32,
         agents: agents.to_vec(),
     };
-    let outgoing = Outgoing {
-        tx: vec![
-            tx(10, MessageKind::Cpm),
-            tx(11, MessageKind::Bsm),
-            tx(12, MessageKind::Cpm),
-        ],
-        tx_cpm: vec![Some(0), None, Some(1)],
-        tx_from: vec![0, 1, 2],
-        cpms: vec![cpm(10, &[100, 101]), cpm(12, &[101])],
+    let station = |id, detected: &[u32], psi, sent: Option<SentCpm>| StationTick {
+        id,
+        position: (0.0, 0.0),
+        detected: detected.to_vec(),
+        psi,
+        cpm: sent,
     };
-    let d = crate::channel::Delivery::new;
+    // 11 sees 100 now; 10 and 12 see nothing of interest.
+    let stations = [
+        station(10, &[], 3, Some(cpm(&[100, 101]))),
+        station(11, &[100], 2, None),
+        station(12, &[], 5, Some(cpm(&[101]))),
+    ];
+    let message = |from, kind| Message {
+        from: StationIndex::new(from),
+        kind,
+        bits: 8,
+    };
+    let record = TickRecord {
+        tick,
+        stations: stations.into_iter().collect(),
+        messages: vec![
+            message(0, MessageKind::Cpm),
+            message(1, MessageKind::Bsm),
+            message(2, MessageKind::Cpm),
+        ],
+    };
+    let d = |station, delivered| Delivery::new(StationIndex::new(station), 10.0, delivered);
     let outcome = TickOutcome {
         deliveries: vec![
-            d(1, 10.0, true),
-            d(2, 10.0, false),
-            d(0, 10.0, true),
-            d(2, 10.0, true),
-            d(0, 10.0, true),
-            d(1, 10.0, true),
+            d(1, true),
+            d(2, false),
+            d(0, true),
+            d(2, true),
+            d(0, true),
+            d(1, true),
         ],
         starts: vec![0, 2, 4, 6],
         ..TickOutcome::default()
     };
-    (vehicles, outgoing, outcome)
+    (record, outcome)
 }
 
 #[test]
 fn the_reward_is_eq_6_summed_over_objects_and_receivers_that_got_the_cpm() {
-    let (vehicles, outgoing, outcome) = reward_tick();
+    let t = 20;
+    let (record, outcome) = reward_tick(t);
     let cfg = RewardConfig {
         mu_cpm: -0.1,
         mu_hist: -0.5,
@@ -139,21 +145,24 @@ fn the_reward_is_eq_6_summed_over_objects_and_receivers_that_got_the_cpm() {
         window_ticks: 10,
         scale: 1.0,
     };
-    let t = 20;
     let mut memories = vec![reward::LastDetected::default(); 3];
     // Vehicle 12 saw 101 four ticks ago; vehicle 10 saw 101 eleven ticks ago (beyond W).
     memories[2].insert(101, 16);
     memories[0].insert(101, 9);
     {
-        let mut refs: Vec<&mut reward::LastDetected> = memories.iter_mut().collect();
-        reward::note_detections(&cfg, t, &vehicles, &mut refs);
+        let mut refs: PerStation<&mut reward::LastDetected> = memories.iter_mut().collect();
+        reward::note_detections(&cfg, &record, &mut refs);
     }
     assert!(
         !memories[0].contains_key(&101),
         "a sighting older than W is forgotten"
     );
-    let refs: Vec<&reward::LastDetected> = memories.iter().collect();
-    let r = reward::rewards(&cfg, t, &vehicles, &refs, &outgoing, &outcome);
+    let refs: PerStation<&reward::LastDetected> = memories.iter().collect();
+    let aired = Aired {
+        record: &record,
+        outcome: &outcome,
+    };
+    let r = reward::rewards(&cfg, aired, &refs).into_vec();
     // Θ(100) = 1, Θ(101) = 2 (both CPMs report it).
     // Vehicle 10's CPM reaches only 11 (ψ 2): object 100 is seen by 11 now → λ 0, φ 1:
     //   0 − 0.1·1 − 0.5·1 − 0.01·2 = −0.62; object 101 unseen → λ 1, φ 0: 1 − 0.2 − 0.02 = 0.78.
@@ -168,7 +177,7 @@ fn the_reward_is_eq_6_summed_over_objects_and_receivers_that_got_the_cpm() {
 
 #[test]
 fn phi_is_one_over_the_ticks_since_the_receiver_last_saw_the_object() {
-    let (vehicles, outgoing, outcome) = reward_tick();
+    let (record, outcome) = reward_tick(20);
     let cfg = RewardConfig {
         mu_cpm: 0.0,
         mu_hist: -1.0,
@@ -179,8 +188,12 @@ fn phi_is_one_over_the_ticks_since_the_receiver_last_saw_the_object() {
     let mut memories = vec![reward::LastDetected::default(); 3];
     // Receiver 10 saw 101 at tick 16: at t = 20, φ = 1/4 for vehicle 12's CPM.
     memories[0].insert(101, 16);
-    let refs: Vec<&reward::LastDetected> = memories.iter().collect();
-    let r = reward::rewards(&cfg, 20, &vehicles, &refs, &outgoing, &outcome);
+    let refs: PerStation<&reward::LastDetected> = memories.iter().collect();
+    let aired = Aired {
+        record: &record,
+        outcome: &outcome,
+    };
+    let r = reward::rewards(&cfg, aired, &refs).into_vec();
     // 12's CPM: at 10, λ 1 − φ 1/4 = 0.75; at 11, λ 1 (11 never saw 101) = 1.
     assert!((r[2] - 1.75).abs() < 1e-6, "{r:?}");
 }
