@@ -13,8 +13,9 @@
 //!   [`MAX_OBJECTS`](crate::config::MAX_OBJECTS) (the nearest ones when more are perceived;
 //!   equal ranges keep their input order). The paper sends only local perception. The sensor
 //!   information container is included on ticks that are multiples of
-//!   [`SENSOR_INFO_PERIOD_TICKS`] (once a second). A Transmit with no objects still sends the
-//!   header-only CPM: the network chose to send.
+//!   [`SENSOR_INFO_PERIOD_TICKS`] (once a second). A Transmit with no object to report sends
+//!   nothing ([`cpm_of`]): such a CPM tells a receiver nothing, and the paper's baseline likewise
+//!   sends only when it perceives something.
 //! - **Tick numbers**: see [`crate::window`] — gaps become missing rows, a tick that does not
 //!   follow the last one clears the window. The outcome reports which happened.
 
@@ -183,7 +184,7 @@ impl<'a> Decision<'a> {
         };
         let q_f32 = self.forward_f32();
         let action = decide(&q);
-        let cpm = (action == Action::Transmit).then(|| assemble_cpm(inputs));
+        let cpm = cpm_of(action, inputs);
         TickOutcome {
             tick: inputs.tick,
             action,
@@ -207,7 +208,17 @@ pub fn decide(q: &QValuesI8) -> Action {
     }
 }
 
-/// The CPM the ego broadcasts this tick (see the module docs).
+/// The CPM broadcast for `action`: none for a Discard, and none for a Transmit when the ego has
+/// no object to report (see the module docs); otherwise [`assemble_cpm`].
+pub fn cpm_of(action: Action, inputs: &TickInputs<'_>) -> Option<Cpm> {
+    if action != Action::Transmit {
+        return None;
+    }
+    let cpm = assemble_cpm(inputs);
+    (!cpm.objects.is_empty()).then_some(cpm)
+}
+
+/// The CPM the ego broadcasts this tick when it Transmits (see the module docs).
 pub fn assemble_cpm(inputs: &TickInputs<'_>) -> Cpm {
     let ego = &inputs.ego;
     Cpm {

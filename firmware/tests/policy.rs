@@ -7,7 +7,7 @@ mod common;
 
 use civs_firmware::config::{ObuConfig, MAX_OBJECTS};
 use civs_firmware::messages::PerceivedObject;
-use civs_firmware::policy::{assemble_cpm, decide, nearest_objects, Action, TickInputs};
+use civs_firmware::policy::{assemble_cpm, cpm_of, decide, nearest_objects, Action, TickInputs};
 use civs_firmware::qnet::QValuesI8;
 use common::*;
 
@@ -75,6 +75,20 @@ fn sensor_information_once_a_second() {
         assemble_cpm(&inputs(10, &[])).size_bytes(&ObuConfig::PAPER),
         226
     );
+}
+
+#[test]
+fn a_transmit_sends_a_cpm_only_with_an_object_to_report() {
+    let one = [car(12.0, 0.0)];
+    let sent = cpm_of(Action::Transmit, &inputs(3, &one)).expect("one object: a CPM");
+    assert_eq!(sent.objects.len(), 1);
+    assert_eq!(cpm_of(Action::Discard, &inputs(3, &one)), None);
+    // Nothing perceived, and on a sensor-information tick too: nothing to tell a receiver.
+    assert_eq!(cpm_of(Action::Transmit, &inputs(3, &[])), None);
+    assert_eq!(cpm_of(Action::Transmit, &inputs(10, &[])), None);
+    // A detection without a finite position is no object of a CPM.
+    let lost = [car(f32::NAN, 0.0)];
+    assert_eq!(cpm_of(Action::Transmit, &inputs(3, &lost)), None);
 }
 
 #[test]

@@ -97,7 +97,7 @@ impl<T> PerStation<T> {
     }
 
     /// The same stations' values through `f`.
-    pub fn map<U>(&self, f: impl FnMut(&T) -> U) -> PerStation<U> {
+    pub fn map<'s, U>(&'s self, f: impl FnMut(&'s T) -> U) -> PerStation<U> {
         PerStation(self.0.iter().map(f).collect())
     }
 }

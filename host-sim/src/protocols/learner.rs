@@ -10,7 +10,7 @@
 
 use civs_firmware::config::ObuConfig;
 use civs_firmware::messages::Cpm;
-use civs_firmware::policy::{assemble_cpm, Action};
+use civs_firmware::policy::{cpm_of, Action};
 use civs_firmware::window::{CompactState, Row, StateWindow};
 use civs_firmware::{congestion, projection};
 
@@ -41,8 +41,8 @@ impl Learner {
         self.window.to_compact()
     }
 
-    /// The CPM of `action`: the firmware's, or none.
+    /// The CPM of `action`, as the firmware's decision sends it ([`cpm_of`]).
     pub fn act(view: &ObuView<'_>, action: Action) -> Option<Cpm> {
-        (action == Action::Transmit).then(|| assemble_cpm(&view.tick_inputs()))
+        cpm_of(action, &view.tick_inputs())
     }
 }

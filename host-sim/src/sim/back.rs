@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use civs_firmware::config::ObuConfig;
-use civs_firmware::messages::{Bsm, Cpm};
+use civs_firmware::messages::Cpm;
 use civs_firmware::policy::Action;
 use civs_model::env::{Agent as Learning, Feedback, Observation};
 use rayon::prelude::*;
@@ -19,48 +19,64 @@ use crate::sensors::{Detection, Truth};
 use crate::tick::{Aired, PerStation, SentCpm, StationTick, TickRecord};
 use crate::world::{Agent, AgentKind};
 
+use super::inbox::{self, Inbox, Receiver};
 use super::obu::{own_bsm, psi_level};
 use super::stages::{lap, StageTimes};
-use super::{inbox, reward, Brain, ProtocolFactory, RewardConfig, SimError};
+use super::{reward, Brain, ProtocolFactory, RewardConfig, SimError};
 
 /// One connected vehicle's state between ticks.
-pub(super) struct Vehicle<'a> {
-    pub(super) id: u32,
-    pub(super) brain: Brain<'a>,
+struct Vehicle<'a> {
+    id: u32,
+    brain: Brain<'a>,
     /// The last tick its cameras detected each road user (for the reward's φ; training only).
-    pub(super) last_detected: reward::LastDetected,
-    /// Messages delivered to it last tick (filled only if the protocol reads them).
-    pub(super) bsms: Vec<Bsm>,
-    pub(super) cpms: Vec<Cpm>,
-    /// Bits it received last tick from other stations (for ψ).
-    pub(super) received_bits: u64,
+    last_detected: reward::LastDetected,
+    /// What the channel handed it last tick.
+    inbox: Inbox,
 }
 
 /// The OBUs, the channel and the metrics: everything a tick does once its cameras have sensed.
 pub(super) struct Back<'a> {
-    pub(super) channel: Channel,
-    pub(super) obu: ObuConfig,
-    pub(super) factory: ProtocolFactory<'a>,
+    channel: Channel,
+    obu: ObuConfig,
+    factory: ProtocolFactory<'a>,
     /// The tick's stations' state, aligned with the connected vehicles at the start of a tick.
-    pub(super) vehicles: PerStation<Vehicle<'a>>,
+    vehicles: PerStation<Vehicle<'a>>,
     pub(super) metrics: Metrics,
     /// The channel's outcome of the tick, kept to reuse its allocations.
-    pub(super) channel_outcome: TickOutcome,
+    channel_outcome: TickOutcome,
     /// The reward's weights, when a learner is trained.
     pub(super) reward: Option<RewardConfig>,
 }
 
 /// What one vehicle did this tick.
-pub(super) struct Decided {
+struct Decided {
     detections: Vec<Detection>,
     /// The CPM it sends, if any.
-    pub(super) cpm: Option<Cpm>,
+    cpm: Option<Cpm>,
     psi: u8,
     /// The learner's action, for a learner's vehicle.
     action: Option<Action>,
 }
 
 impl<'a> Back<'a> {
+    /// No vehicles yet; no rewards until [`Back::reward`] is set.
+    pub(super) fn new(
+        channel: Channel,
+        obu: ObuConfig,
+        factory: ProtocolFactory<'a>,
+        metrics: Metrics,
+    ) -> Self {
+        Back {
+            channel,
+            obu,
+            factory,
+            vehicles: PerStation::new(),
+            metrics,
+            channel_outcome: TickOutcome::default(),
+            reward: None,
+        }
+    }
+
     /// Tick `t` once sensed: the protocols decide, the channel carries the messages, the inboxes
     /// fill for the next tick, and the metrics account it.
     pub(super) fn tick(
@@ -92,7 +108,14 @@ impl<'a> Back<'a> {
             record: &record,
             outcome: &self.channel_outcome,
         };
-        inbox::deliver(&mut self.vehicles, &connected, &decided, aired);
+        let receivers = (self.vehicles.iter_mut())
+            .map(|v| Receiver {
+                reads: v.brain.reads_received_messages(),
+                inbox: &mut v.inbox,
+            })
+            .collect();
+        let sent = decided.map(|d| d.cpm.as_ref());
+        inbox::deliver(receivers, &connected, &sent, aired);
         let row = self.metrics.record_tick(&TickInput { agents, aired });
         if let (Some(learning), Some(cfg)) = (learning, self.reward) {
             let feedback = feedback(&mut self.vehicles, &cfg, aired, &decided);
@@ -147,16 +170,14 @@ impl<'a> Back<'a> {
             .zip(sensed)
             .map(|((vehicle, ego), detections)| {
                 let objects: Vec<_> = detections.iter().map(|d| d.object).collect();
-                let psi = psi_level(obu, vehicle.received_bits);
-                let Vehicle {
-                    brain, bsms, cpms, ..
-                } = vehicle;
+                let psi = psi_level(obu, vehicle.inbox.received_bits);
+                let Vehicle { brain, inbox, .. } = vehicle;
                 let view = ObuView {
                     tick: t,
                     own: own_bsm(ego, t),
                     detections: &objects,
-                    received_bsms: bsms,
-                    received_cpms: cpms,
+                    received_bsms: &inbox.bsms,
+                    received_cpms: &inbox.cpms,
                 };
                 let (cpm, observed) = match brain {
                     Brain::Protocol(p) => (p.decide(&view), None),
@@ -198,8 +219,8 @@ impl<'a> Back<'a> {
                     tick: t,
                     own: own_bsm(ego, t),
                     detections: &objects,
-                    received_bsms: &vehicle.bsms,
-                    received_cpms: &vehicle.cpms,
+                    received_bsms: &vehicle.inbox.bsms,
+                    received_cpms: &vehicle.inbox.cpms,
                 };
                 d.cpm = Learner::act(&view, action);
                 d.action = Some(action);
@@ -219,9 +240,7 @@ impl<'a> Back<'a> {
                 id: a.id,
                 brain: self.factory.make(a.id),
                 last_detected: reward::LastDetected::default(),
-                bsms: Vec::new(),
-                cpms: Vec::new(),
-                received_bits: 0,
+                inbox: Inbox::default(),
             });
             self.vehicles.push(vehicle);
         }

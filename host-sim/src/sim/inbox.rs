@@ -1,42 +1,60 @@
 //! The channel's deliveries into the receivers' inboxes for the next tick.
 
-use civs_firmware::messages::Cpm;
+use civs_firmware::messages::{Bsm, Cpm};
 use rayon::prelude::*;
 
 use crate::channel::MessageKind;
 use crate::tick::{Aired, PerStation};
 use crate::world::Agent;
 
-use super::back::{Decided, Vehicle};
 use super::obu::own_bsm;
 
+/// What a station's OBU was handed by the channel last tick.
+#[derive(Default)]
+pub(super) struct Inbox {
+    /// BSMs delivered to it (filled only if its protocol reads them).
+    pub(super) bsms: Vec<Bsm>,
+    /// CPMs delivered to it (likewise).
+    pub(super) cpms: Vec<Cpm>,
+    /// Bits it received from other stations (for ψ).
+    pub(super) received_bits: u64,
+}
+
+/// One station's side of [`deliver`]: its inbox, and whether its protocol reads the messages.
+pub(super) struct Receiver<'v> {
+    pub(super) inbox: &'v mut Inbox,
+    pub(super) reads: bool,
+}
+
 /// Turn the tick's deliveries into next tick's inboxes: the bits each station received (for ψ)
-/// and, for protocols that read them, the messages. `vehicles`, `connected` and `decided` are
-/// the record's stations.
+/// and, for protocols that read them, the messages. `receivers`, `connected` (each station's
+/// agent, for its BSM) and `sent` (each station's CPM) are the record's stations.
 pub(super) fn deliver(
-    vehicles: &mut PerStation<Vehicle<'_>>,
+    mut receivers: PerStation<Receiver<'_>>,
     connected: &PerStation<&Agent>,
-    decided: &PerStation<Decided>,
+    sent: &PerStation<Option<&Cpm>>,
     aired: Aired<'_>,
 ) {
     let record = aired.record;
     let t = record.tick;
-    for (i, v) in vehicles.indexed_mut() {
-        v.bsms.clear();
-        v.received_bits = aired.received_bits(i);
+    for (i, r) in receivers.indexed_mut() {
+        r.inbox.bsms.clear();
+        r.inbox.received_bits = aired.received_bits(i);
     }
-    let reads: PerStation<bool> = vehicles.map(|v| v.brain.reads_received_messages());
-    if !reads.iter().any(|&r| r) {
-        vehicles.iter_mut().for_each(|v| v.cpms.clear());
+    if !receivers.iter().any(|r| r.reads) {
+        receivers.iter_mut().for_each(|r| r.inbox.cpms.clear());
         return;
     }
     // Which messages each receiver gets, in message order (serial and cheap); then the
     // receivers copy theirs in parallel (a CPM is kilobytes, and hundreds arrive).
-    let mut inboxes: PerStation<Vec<u32>> = vehicles.map(|_| Vec::new());
+    let mut inboxes: PerStation<Vec<u32>> = receivers.map(|_| Vec::new());
     for (k, (message, receptions)) in aired.messages().enumerate() {
         for delivery in receptions {
             let rx = delivery.station();
-            if !delivery.delivered() || rx == message.from || reads.get(rx) != Some(&true) {
+            if !delivery.delivered()
+                || rx == message.from
+                || !receivers.get(rx).is_some_and(|r| r.reads)
+            {
                 continue;
             }
             if let Some(inbox) = inboxes.get_mut(rx) {
@@ -44,34 +62,35 @@ pub(super) fn deliver(
             }
         }
     }
-    let fill = |(receiver, inbox): (&mut Vehicle<'_>, Vec<u32>)| {
+    let fill = |(receiver, messages): (Receiver<'_>, Vec<u32>)| {
+        let inbox = receiver.inbox;
         // Last tick's CPMs are overwritten in place: a CPM's list has room for 64 objects
         // and carries a few, and a clone would copy all of the room.
         let mut cpms = 0;
-        for k in inbox {
+        for k in messages {
             let Some(message) = record.messages.get(k as usize) else {
                 continue;
             };
             match message.kind {
                 MessageKind::Bsm => {
                     if let Some(sender) = connected.get(message.from) {
-                        receiver.bsms.push(own_bsm(sender, t));
+                        inbox.bsms.push(own_bsm(sender, t));
                     }
                 }
                 MessageKind::Cpm => {
-                    if let Some(cpm) = decided.get(message.from).and_then(|d| d.cpm.as_ref()) {
-                        match receiver.cpms.get_mut(cpms) {
+                    if let Some(&Some(cpm)) = sent.get(message.from) {
+                        match inbox.cpms.get_mut(cpms) {
                             Some(slot) => copy_cpm(cpm, slot),
-                            None => receiver.cpms.push(cpm.clone()),
+                            None => inbox.cpms.push(cpm.clone()),
                         }
                         cpms += 1;
                     }
                 }
             }
         }
-        receiver.cpms.truncate(cpms);
+        inbox.cpms.truncate(cpms);
     };
-    (vehicles.as_mut_slice().par_iter_mut())
+    (receivers.into_vec().into_par_iter())
         .zip(inboxes.into_vec())
         .for_each(fill);
 }

@@ -41,14 +41,13 @@ pub use stages::StageTimes;
 
 use civs_model::env::Agent as Learning;
 
-use crate::channel::{Channel, TickOutcome};
+use crate::channel::Channel;
 use crate::config::RunConfig;
 use crate::ids::IdSet;
 use crate::metrics::{Metrics, TickRow};
 use crate::protocols::learner::Learner;
 use crate::protocols::{Protocol, ProtocolError};
 use crate::sensors::SensingWorld;
-use crate::tick::PerStation;
 use crate::world::{Map, TrafficError, TrafficSource};
 
 use back::Back;
@@ -158,15 +157,7 @@ impl<'a> Simulation<'a> {
                 cameras: config.sensors.clone(),
                 seed: config.seed,
             },
-            back: Back {
-                channel,
-                obu,
-                factory,
-                vehicles: PerStation::new(),
-                metrics: Metrics::new(config.metrics),
-                channel_outcome: TickOutcome::default(),
-                reward: None,
-            },
+            back: Back::new(channel, obu, factory, Metrics::new(config.metrics)),
             tick: 0,
             ticks: config.ticks(),
             stages: StageTimes::default(),

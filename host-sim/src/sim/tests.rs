@@ -3,9 +3,9 @@
 use super::back::truth_of;
 use super::obu::psi_level;
 use super::*;
-use crate::channel::{Delivery, MessageKind, StationIndex};
+use crate::channel::{Delivery, MessageKind, StationIndex, TickOutcome};
 use crate::sensors::{Detection, Truth};
-use crate::tick::{Aired, Message, SentCpm, StationTick, TickRecord};
+use crate::tick::{Aired, Message, PerStation, SentCpm, StationTick, TickRecord};
 use civs_firmware::config::ObuConfig;
 use civs_firmware::congestion;
 use civs_firmware::messages::{Bsm, Cpm, ObjectClass, ObjectList, PerceivedObject, Pose};
