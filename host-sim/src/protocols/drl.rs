@@ -27,7 +27,7 @@ impl<'a> Model<'a> {
     pub fn from_blob(blob: &'a [u8], path: &str) -> Result<Self, ProtocolError> {
         let plan = Plan::from_blob(blob).map_err(|e| ProtocolError::ModelRefused {
             path: path.into(),
-            reason: e.to_string(),
+            source: e,
         })?;
         Ok(Model {
             packed: Arc::new(PackedPlan::new(plan)),

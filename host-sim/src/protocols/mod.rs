@@ -177,11 +177,12 @@ pub enum ProtocolError {
     #[error(transparent)]
     ModelUnreadable(#[from] civs_model::blob_file::BlobFileError),
     /// The firmware refused the model blob.
-    #[error("model blob {path} refused by the firmware: {reason}")]
+    #[error("model blob {path} refused by the firmware: {source}")]
     ModelRefused {
         /// Path given.
         path: String,
-        /// The firmware's error, formatted.
-        reason: String,
+        /// The firmware's error.
+        #[source]
+        source: civs_firmware::qnet::BlobError,
     },
 }
