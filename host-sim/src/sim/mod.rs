@@ -65,6 +65,16 @@ pub enum SimError {
     /// The map or traffic source could not be built.
     #[error("{0}")]
     World(String),
+    /// A part of the world (map, traffic model, SUMO network or process, routes, FCD trace)
+    /// could not be built; its error is the source.
+    #[error("{what}: {source}")]
+    WorldPart {
+        /// What was being built.
+        what: String,
+        /// Why it failed.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync + 'static>,
+    },
     /// A traffic source is not available in this build.
     #[error("--traffic {kind} is not available: {why}")]
     NotAvailable {

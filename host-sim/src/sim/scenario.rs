@@ -34,8 +34,11 @@ pub struct World {
     pub warnings: Vec<String>,
 }
 
-fn world_error(what: &str, e: impl std::fmt::Display) -> SimError {
-    SimError::World(format!("{what}: {e}"))
+fn world_error(what: &str, e: impl std::error::Error + Send + Sync + 'static) -> SimError {
+    SimError::WorldPart {
+        what: what.to_string(),
+        source: Box::new(e),
+    }
 }
 
 /// Build the world of `config` (validated), keeping no files.
