@@ -80,13 +80,18 @@ impl<'de> Deserialize<'de> for NetworkLoad {
 
 /// Bits received this tick from stations other than `ego` (saturating, so huge counts cannot
 /// overflow).
-pub fn received_bits(config: &ObuConfig, ego: StationId, bsms: &[Bsm], cpms: &[Cpm]) -> u64 {
+pub fn received_bits<'c>(
+    config: &ObuConfig,
+    ego: StationId,
+    bsms: &[Bsm],
+    cpms: impl IntoIterator<Item = &'c Cpm>,
+) -> u64 {
     let bsm_bytes = bsms
         .iter()
         .filter(|b| b.station != ego)
         .fold(0u64, |acc, _| acc.saturating_add(config.bsm_bytes.into()));
     let cpm_bytes = cpms
-        .iter()
+        .into_iter()
         .filter(|c| c.station != ego)
         .fold(0u64, |acc, c| acc.saturating_add(cpm_bytes(config, c)));
     bsm_bytes.saturating_add(cpm_bytes).saturating_mul(8)
@@ -131,7 +136,12 @@ pub fn level_of_share(config: &ObuConfig, share: f32) -> NetworkLoad {
 }
 
 /// ψ this tick from the BSMs and CPMs received (see the module docs).
-pub fn estimate(config: &ObuConfig, ego: StationId, bsms: &[Bsm], cpms: &[Cpm]) -> NetworkLoad {
+pub fn estimate<'c>(
+    config: &ObuConfig,
+    ego: StationId,
+    bsms: &[Bsm],
+    cpms: impl IntoIterator<Item = &'c Cpm>,
+) -> NetworkLoad {
     let bits = received_bits(config, ego, bsms, cpms);
     if bits == 0 {
         return NetworkLoad::IDLE;

@@ -179,6 +179,96 @@ pub struct Cpm {
     pub objects: ObjectList,
 }
 
+/// The CPMs an OBU received in one tick, in order: its own copies, or references to CPMs held
+/// elsewhere (a host simulating many OBUs hands each one references into the tick's CPMs instead
+/// of a copy of every one it received).
+#[derive(Clone, Copy, Debug)]
+pub enum Cpms<'a> {
+    /// The CPMs themselves.
+    Slice(&'a [Cpm]),
+    /// References to them.
+    Refs(&'a [&'a Cpm]),
+}
+
+impl Default for Cpms<'_> {
+    fn default() -> Self {
+        Cpms::Slice(&[])
+    }
+}
+
+impl<'a> Cpms<'a> {
+    /// How many.
+    pub fn len(self) -> usize {
+        match self {
+            Cpms::Slice(s) => s.len(),
+            Cpms::Refs(r) => r.len(),
+        }
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(self) -> bool {
+        self.len() == 0
+    }
+
+    /// The CPMs in order.
+    pub fn iter(self) -> CpmsIter<'a> {
+        match self {
+            Cpms::Slice(s) => CpmsIter::Slice(s.iter()),
+            Cpms::Refs(r) => CpmsIter::Refs(r.iter()),
+        }
+    }
+}
+
+impl<'a> From<&'a [Cpm]> for Cpms<'a> {
+    fn from(s: &'a [Cpm]) -> Self {
+        Cpms::Slice(s)
+    }
+}
+
+impl<'a> From<&'a [&'a Cpm]> for Cpms<'a> {
+    fn from(r: &'a [&'a Cpm]) -> Self {
+        Cpms::Refs(r)
+    }
+}
+
+impl<'a> IntoIterator for Cpms<'a> {
+    type Item = &'a Cpm;
+    type IntoIter = CpmsIter<'a>;
+    fn into_iter(self) -> CpmsIter<'a> {
+        self.iter()
+    }
+}
+
+/// The iterator of [`Cpms::iter`].
+#[derive(Clone, Debug)]
+pub enum CpmsIter<'a> {
+    /// Over copies.
+    Slice(core::slice::Iter<'a, Cpm>),
+    /// Over references.
+    Refs(core::slice::Iter<'a, &'a Cpm>),
+}
+
+impl<'a> Iterator for CpmsIter<'a> {
+    type Item = &'a Cpm;
+
+    #[inline]
+    fn next(&mut self) -> Option<&'a Cpm> {
+        match self {
+            CpmsIter::Slice(i) => i.next(),
+            CpmsIter::Refs(i) => i.next().copied(),
+        }
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        match self {
+            CpmsIter::Slice(i) => i.size_hint(),
+            CpmsIter::Refs(i) => i.size_hint(),
+        }
+    }
+}
+
+impl ExactSizeIterator for CpmsIter<'_> {}
+
 impl Cpm {
     /// Size on air, bytes: header + per object (+ per sensor description, once a second),
     /// `DESIGN.md` §1. Saturates rather than overflows for absurd configured sizes.

@@ -22,7 +22,7 @@
 use crate::config::{ObuConfig, CELLS, INPUT_LEN, SENSOR_INFO_PERIOD_TICKS};
 use crate::congestion::{self, NetworkLoad};
 pub use crate::messages::Action;
-use crate::messages::{Bsm, Cpm, ObjectList, PerceivedObject};
+use crate::messages::{Bsm, Cpm, Cpms, ObjectList, PerceivedObject};
 use crate::projection::{self, Category};
 use crate::qnet::{Arena, BlobError, PackedPlan, Plan, QValuesI8};
 use crate::window::{Continuity, Row, StateWindow};
@@ -38,8 +38,8 @@ pub struct TickInputs<'i> {
     pub detections: &'i [PerceivedObject],
     /// BSMs received this tick.
     pub bsms: &'i [Bsm],
-    /// CPMs received this tick.
-    pub cpms: &'i [Cpm],
+    /// CPMs received this tick (`Cpms::Slice(&list)`, or references: [`Cpms::Refs`]).
+    pub cpms: Cpms<'i>,
 }
 
 /// What the OBU decided in one tick, and why.

@@ -35,7 +35,7 @@ fn inputs(tick: u32, detections: &[PerceivedObject]) -> TickInputs<'_> {
         ego: bsm(42, 10.0, 20.0, 0.5),
         detections,
         bsms: &[],
-        cpms: &[],
+        cpms: Default::default(),
     }
 }
 

@@ -91,7 +91,7 @@ fn direct(blob: &[u8], ticks: u32) -> Vec<DecisionReport> {
                 ego: ego(),
                 detections: &det,
                 bsms: &[],
-                cpms: &[],
+                cpms: Default::default(),
             }))
         })
         .collect()

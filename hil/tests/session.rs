@@ -3,7 +3,7 @@
 //! counted on its own and reported as `FramesRejected` with the next decision.
 
 use civs_firmware::config::{ObuConfig, MAX_FRAME};
-use civs_firmware::messages::{Bsm, Cpm, ObjectClass, ObjectList, PerceivedObject, Pose};
+use civs_firmware::messages::{Bsm, Cpm, Cpms, ObjectClass, ObjectList, PerceivedObject, Pose};
 use civs_firmware::obu::stream::StreamLink;
 use civs_firmware::obu::Session;
 use civs_firmware::policy::{Decision, TickInputs};
@@ -99,7 +99,7 @@ fn direct_reports(blob: &[u8], ticks: u32) -> Vec<DecisionReport> {
                 ego: *ego,
                 detections,
                 bsms: std::slice::from_ref(b),
-                cpms: std::slice::from_ref(c),
+                cpms: Cpms::Slice(std::slice::from_ref(c)),
             });
             DecisionReport::from(&outcome)
         })

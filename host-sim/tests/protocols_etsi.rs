@@ -46,7 +46,7 @@ fn decide(p: &mut impl Protocol, tick: u32, detections: &[PerceivedObject]) -> O
         own: own(tick),
         detections,
         received_bsms: &[],
-        received_cpms: &[],
+        received_cpms: Default::default(),
     };
     p.decide(&view)
 }

@@ -63,7 +63,7 @@ fn decide_heard(
         own: bsm(7, tick),
         detections,
         received_bsms: heard,
-        received_cpms: &[],
+        received_cpms: Default::default(),
     };
     p.decide(&view)
 }
@@ -271,7 +271,7 @@ fn starts_are_staggered_by_seed_and_station() {
                     own: bsm(station, t),
                     detections: &[],
                     received_bsms: &[],
-                    received_cpms: &[],
+                    received_cpms: Default::default(),
                 };
                 p.decide(&view).is_some()
             })

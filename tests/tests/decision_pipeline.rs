@@ -4,7 +4,7 @@
 //! invariants, never decision quality.
 
 use civs_firmware::config::ObuConfig;
-use civs_firmware::messages::{Bsm, Cpm, ObjectClass, ObjectList, PerceivedObject, Pose};
+use civs_firmware::messages::{Bsm, Cpm, Cpms, ObjectClass, ObjectList, PerceivedObject, Pose};
 use civs_firmware::obu::{Inbox, InboxEvent};
 use civs_firmware::policy::{assemble_cpm, decide, Action, Decision, TickInputs, TickOutcome};
 use civs_firmware::window::Continuity;
@@ -90,7 +90,7 @@ fn inputs(s: &Scene, tick: u32) -> TickInputs<'_> {
         ego: s.ego,
         detections: &s.detections,
         bsms: &s.bsms,
-        cpms: &s.cpms,
+        cpms: Cpms::Slice(&s.cpms),
     }
 }
 

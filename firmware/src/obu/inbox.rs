@@ -9,7 +9,7 @@
 use heapless::Vec;
 
 use crate::config::{MAX_RECEIVED_BSMS, MAX_RECEIVED_CPMS};
-use crate::messages::{Bsm, Cpm, ObjectList};
+use crate::messages::{Bsm, Cpm, Cpms, ObjectList};
 use crate::policy::TickInputs;
 
 use crate::wire::{Fault, FaultKind, WireMessage};
@@ -140,7 +140,7 @@ impl<const B: usize, const C: usize> Inbox<B, C> {
             ego: *ego,
             detections,
             bsms: &self.bsms,
-            cpms: &self.cpms,
+            cpms: Cpms::Slice(&self.cpms),
         })
     }
 

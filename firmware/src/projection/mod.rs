@@ -47,12 +47,12 @@ use occlusion::{covered_width, shadows_of};
 use sector::Sector;
 
 /// The state of every cell this tick (see the module docs for the rules).
-pub fn project_states(
+pub fn project_states<'c>(
     config: &ObuConfig,
     ego: &Bsm,
     detections: &[PerceivedObject],
     bsms: &[Bsm],
-    cpms: &[Cpm],
+    cpms: impl IntoIterator<Item = &'c Cpm>,
 ) -> [CellState; CELLS] {
     let sector = Sector::new(config);
     let mut cells = [CellState::default(); CELLS];
@@ -76,7 +76,7 @@ pub fn project_states(
     for b in bsms.iter().filter(|b| b.station != ego.station) {
         mark(ego_cell_of_world(b.pose.x, b.pose.y), &|s| s.bsm = true);
     }
-    for c in cpms.iter().filter(|c| c.station != ego.station) {
+    for c in cpms.into_iter().filter(|c| c.station != ego.station) {
         mark(ego_cell_of_world(c.pose.x, c.pose.y), &|s| {
             s.bsm = true;
             s.cpm = true;
@@ -115,12 +115,12 @@ pub fn project_states(
 }
 
 /// The Table I category of every cell this tick.
-pub fn project(
+pub fn project<'c>(
     config: &ObuConfig,
     ego: &Bsm,
     detections: &[PerceivedObject],
     bsms: &[Bsm],
-    cpms: &[Cpm],
+    cpms: impl IntoIterator<Item = &'c Cpm>,
 ) -> [Category; CELLS] {
     project_states(config, ego, detections, bsms, cpms).map(|s| s.category())
 }

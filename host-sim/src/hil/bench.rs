@@ -11,7 +11,7 @@ use anyhow::Context;
 use clap::Args;
 
 use civs_firmware::config::{ObuConfig, MAX_FRAME};
-use civs_firmware::messages::{Bsm, Cpm, ObjectClass, ObjectList, PerceivedObject, Pose};
+use civs_firmware::messages::{Bsm, Cpm, Cpms, ObjectClass, ObjectList, PerceivedObject, Pose};
 use civs_firmware::policy::{Decision, TickInputs};
 use civs_firmware::wire::{self, WireMessage};
 use civs_hil::{ObuLink, ObuProcess};
@@ -289,7 +289,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
             ego,
             detections: &detections,
             bsms: &bsms,
-            cpms: &cpms,
+            cpms: Cpms::Slice(&cpms),
         };
         let started = Instant::now();
         let outcome = decision.tick(&inputs);

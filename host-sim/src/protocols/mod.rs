@@ -21,7 +21,7 @@ pub mod periodic;
 pub mod random;
 
 use civs_firmware::config::MAX_OBJECTS;
-use civs_firmware::messages::{Bsm, Cpm, ObjectList, PerceivedObject};
+use civs_firmware::messages::{Bsm, Cpm, Cpms, ObjectList, PerceivedObject};
 use serde::{Deserialize, Serialize};
 
 pub use civs_firmware::config::TICK_MS;
@@ -40,8 +40,9 @@ pub struct ObuView<'a> {
     pub detections: &'a [PerceivedObject],
     /// BSMs it received during the previous tick.
     pub received_bsms: &'a [Bsm],
-    /// CPMs it received during the previous tick.
-    pub received_cpms: &'a [Cpm],
+    /// CPMs it received during the previous tick (the simulator hands references to the CPMs
+    /// as their senders sent them: [`Cpms::Refs`]).
+    pub received_cpms: Cpms<'a>,
 }
 
 impl ObuView<'_> {

@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use civs_firmware::config::ObuConfig;
-use civs_firmware::messages::Cpm;
+use civs_firmware::messages::{Cpm, Cpms};
 use civs_firmware::policy::Action;
 use civs_model::env::{Agent as Learning, Feedback, Observation};
 use rayon::prelude::*;
@@ -19,7 +19,7 @@ use crate::sensors::{Detection, Truth};
 use crate::tick::{Aired, PerStation, SentCpm, StationTick, TickRecord};
 use crate::world::{Agent, AgentKind};
 
-use super::inbox::{self, Inbox, Receiver};
+use super::inbox::{self, Inbox, Receiver, Sent};
 use super::obu::{own_bsm, psi_level};
 use super::stages::{lap, StageTimes};
 use super::{reward, Brain, ProtocolFactory, RewardConfig, SimError};
@@ -44,6 +44,8 @@ pub(super) struct Back<'a> {
     pub(super) metrics: Metrics,
     /// The channel's outcome of the tick, kept to reuse its allocations.
     channel_outcome: TickOutcome,
+    /// The CPMs sent last tick, which this tick's inboxes point into.
+    sent: Sent,
     /// The reward's weights, when a learner is trained.
     pub(super) reward: Option<RewardConfig>,
 }
@@ -73,6 +75,7 @@ impl<'a> Back<'a> {
             vehicles: PerStation::new(),
             metrics,
             channel_outcome: TickOutcome::default(),
+            sent: Sent::new(),
             reward: None,
         }
     }
@@ -114,13 +117,14 @@ impl<'a> Back<'a> {
                 inbox: &mut v.inbox,
             })
             .collect();
-        let sent = decided.map(|d| d.cpm.as_ref());
-        inbox::deliver(receivers, &connected, &sent, aired);
+        inbox::deliver(receivers, &connected, aired);
         let row = self.metrics.record_tick(&TickInput { agents, aired });
         if let (Some(learning), Some(cfg)) = (learning, self.reward) {
             let feedback = feedback(&mut self.vehicles, &cfg, aired, &decided);
             learning.feedback(t, &feedback);
         }
+        // What the next tick's inboxes point into.
+        self.sent = decided.into_iter().map(|d| d.cpm).collect();
         stages.metrics += lap(&mut clock);
         Ok(row)
     }
@@ -163,7 +167,7 @@ impl<'a> Back<'a> {
         sensed: Vec<Vec<Detection>>,
         learning: Option<&mut (dyn Learning + '_)>,
     ) -> Result<PerStation<Decided>, SimError> {
-        let obu = &self.obu;
+        let (obu, sent) = (&self.obu, &self.sent);
         let mut decided: Vec<(Decided, Option<Observation>)> = (self.vehicles.as_mut_slice())
             .par_iter_mut()
             .zip(connected.as_slice().par_iter())
@@ -172,12 +176,13 @@ impl<'a> Back<'a> {
                 let objects: Vec<_> = detections.iter().map(|d| d.object).collect();
                 let psi = psi_level(obu, vehicle.inbox.received_bits);
                 let Vehicle { brain, inbox, .. } = vehicle;
+                let cpms = inbox::received(inbox, sent);
                 let view = ObuView {
                     tick: t,
                     own: own_bsm(ego, t),
                     detections: &objects,
                     received_bsms: &inbox.bsms,
-                    received_cpms: &inbox.cpms,
+                    received_cpms: Cpms::Refs(&cpms),
                 };
                 let (cpm, observed) = match brain {
                     Brain::Protocol(p) => (p.decide(&view), None),
@@ -215,12 +220,13 @@ impl<'a> Back<'a> {
                 .filter(|(((_, o), _), _)| o.is_some());
             for ((((d, _), vehicle), ego), &action) in learners.zip(&actions) {
                 let objects: Vec<_> = d.detections.iter().map(|d| d.object).collect();
+                let cpms = inbox::received(&vehicle.inbox, &self.sent);
                 let view = ObuView {
                     tick: t,
                     own: own_bsm(ego, t),
                     detections: &objects,
                     received_bsms: &vehicle.inbox.bsms,
-                    received_cpms: &vehicle.inbox.cpms,
+                    received_cpms: Cpms::Refs(&cpms),
                 };
                 d.cpm = Learner::act(&view, action);
                 d.action = Some(action);
