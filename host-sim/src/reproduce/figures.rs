@@ -212,6 +212,23 @@ fn density_range(results: &Results) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// One line per protocol that has a value at any of `at`: `(x, density, metric key)`, each
+/// point the mean over seeds of that key at that density (points without a value left out).
+fn protocol_lines(results: &Results, at: &[(f64, usize, &str)]) -> Vec<Series> {
+    (PROTOCOLS.iter())
+        .map(|p| Series {
+            label: p.name().to_string(),
+            colour: colour(p.name()),
+            points: (at.iter())
+                .filter_map(|&(x, n, key)| {
+                    (results.get(p.name(), n, key)).map(|r| (x, r.estimate.clone()))
+                })
+                .collect(),
+        })
+        .filter(|s| !s.points.is_empty())
+        .collect()
+}
+
 /// `metric` versus density, one line per protocol.
 fn versus_density(
     results: &Results,
@@ -220,25 +237,10 @@ fn versus_density(
     metric: &str,
     y_label: &str,
 ) -> Figure {
-    let series = PROTOCOLS
-        .iter()
-        .map(|p| Series {
-            label: p.name().to_string(),
-            colour: colour(p.name()),
-            points: results
-                .campaign
-                .sizes
-                .densities
-                .iter()
-                .filter_map(|&n| {
-                    results
-                        .get(p.name(), n, metric)
-                        .map(|r| (n as f64, r.estimate.clone()))
-                })
-                .collect(),
-        })
-        .filter(|s| !s.points.is_empty())
+    let at: Vec<(f64, usize, &str)> = (results.campaign.sizes.densities.iter())
+        .map(|&n| (n as f64, n, metric))
         .collect();
+    let series = protocol_lines(results, &at);
     Figure {
         stem: stem.into(),
         title: title.into(),
@@ -345,22 +347,12 @@ fn prr_by_distance(results: &Results) -> Figure {
             x_label: "distance to sender, m (bin centre)".into(),
             y_label: "CPM packet reception ratio".into(),
             x_range: (0.0, x1.max(1.0)),
-            series: PROTOCOLS
-                .iter()
-                .map(|p| Series {
-                    label: p.name().into(),
-                    colour: colour(p.name()),
-                    points: bins
-                        .iter()
-                        .filter_map(|(a, b, key)| {
-                            results
-                                .get(p.name(), n, key)
-                                .map(|r| ((a + b) / 2.0, r.estimate.clone()))
-                        })
-                        .collect(),
-                })
-                .filter(|s| !s.points.is_empty())
-                .collect(),
+            series: protocol_lines(
+                results,
+                &(bins.iter())
+                    .map(|(a, b, key)| ((a + b) / 2.0, n, key.as_str()))
+                    .collect::<Vec<_>>(),
+            ),
             references: Vec::new(),
         })
         .collect::<Vec<_>>();
