@@ -62,6 +62,29 @@ fn main() -> anyhow::Result<()> {
         agree += usize::from((t > d) == (decide(&a) == civs_firmware::policy::Action::Transmit));
     }
 
+    // `BENCH_ONLY=tract`, `plan` or `packed` times that pass alone, for a profiler or `perf stat`.
+    if let Ok(only) = std::env::var("BENCH_ONLY") {
+        let clock = Instant::now();
+        let mut sink = 0i64;
+        for _ in 0..rounds {
+            for state in &states {
+                let state = std::hint::black_box(state);
+                sink += match only.as_str() {
+                    "tract" => {
+                        let q = verify::tract_q(&tract, state)?;
+                        i64::from(q[0] > q[1])
+                    }
+                    "plan" => i64::from(plan.forward_i8(state, &mut arena).raw[0]),
+                    _ => i64::from(packed.forward_i8(state).raw[0]),
+                };
+            }
+        }
+        std::hint::black_box(sink);
+        let per_pass = clock.elapsed().as_secs_f64() / (rounds * states.len()) as f64;
+        println!("{only}: {:.1} µs per pass", per_pass * 1e6);
+        return Ok(());
+    }
+
     let (mut tract_s, mut plan_s, mut packed_s) = (Vec::new(), Vec::new(), Vec::new());
     let mut sink = 0i64;
     for _ in 0..rounds {

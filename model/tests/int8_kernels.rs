@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 const FAST: [Int8Kernel; 2] = [Int8Kernel::PackedPairs, Int8Kernel::Wide];
 
 fn assert_kernels_agree(plan: &Plan<'_>, states: &[[f32; INPUT_LEN]]) {
-    let mut arena = Arena::new();
+    let mut arena = Box::new(Arena::new());
     let packed = Box::new(PackedPlan::new(*plan));
     for (i, state) in states.iter().enumerate() {
         let reference = plan.forward_i8_with(Int8Kernel::Reference, state, &mut arena);
@@ -78,7 +78,32 @@ fn kernels_agree_on_random_and_sparse_states() {
     // All zeros (every window row missing) and all ones: every block zero, or none.
     states.push([0.0; INPUT_LEN]);
     states.push([1.0; INPUT_LEN]);
+    // Values in [0, 1] other than the window's levels: more distinct conv1 inputs than the
+    // sum-of-weights path takes, and rows that need quantising.
+    states.push(std::array::from_fn(|_| rng.gen_range(0.0f32..=1.0)));
+    states.push(std::array::from_fn(|i| [0.0, 0.2, 0.4, 0.6, 0.8, 1.0][i % 6]));
     assert_kernels_agree(&plan, &states);
+}
+
+/// One arena used by two plans in turn: the weights `Wide` prepared for one are never used for
+/// the other (each pass matches that plan's reference pass).
+#[test]
+fn one_arena_follows_the_plan_it_is_given() {
+    let blobs = [61, 71].map(|seed| civs_model::random_blob(seed, 32, false).unwrap());
+    let mut rng = ChaCha8Rng::seed_from_u64(63);
+    let states = random_states(&mut rng, 3);
+    let mut arena = Box::new(Arena::new());
+    for round in 0..3 {
+        for blob in &blobs {
+            // A new validation of the same bytes each round, too.
+            let plan = Plan::from_blob(blob).unwrap();
+            for (i, state) in states.iter().enumerate() {
+                let reference = plan.forward_i8_with(Int8Kernel::Reference, state, &mut arena);
+                let wide = plan.forward_i8_with(Int8Kernel::Wide, state, &mut arena);
+                assert_eq!(wide, reference, "round {round}, state {i}");
+            }
+        }
+    }
 }
 
 #[test]

@@ -114,7 +114,7 @@ const _: () = assert!(
         == if cfg!(target_arch = "arm") {
             27_000
         } else {
-            113_016
+            332_672
         }
 );
 
@@ -197,6 +197,9 @@ pub struct Plan<'a> {
     header: BlobHeader,
     int8: [Int8Layer<'a>; arch::LAYER_COUNT],
     float: Option<[FloatLayer<'a>; arch::LAYER_COUNT]>,
+    /// This validation's number (`int8_wide.rs`): an [`Arena`] keeps weights prepared for it.
+    /// 0 where there are no 64-bit atomics.
+    id: u64,
 }
 
 impl fmt::Debug for Plan<'_> {
@@ -221,6 +224,7 @@ impl<'a> Plan<'a> {
             },
             int8: loaded.int8,
             float: loaded.float,
+            id: int8_wide::next_plan_id(),
         })
     }
 
@@ -268,6 +272,11 @@ impl<'a> Plan<'a> {
         input: &[f32; INPUT_LEN],
         arena: &mut Arena,
     ) -> QValuesI8 {
+        if kernel == Int8Kernel::Wide {
+            if let Some(q) = arena.wide.forward_i8(self, input) {
+                return q;
+            }
+        }
         let [a0, a1, a2, a3, a4] = self.header.activations;
         let [l1, l2, l3, l4, l5] = &self.int8;
         let Arena {
@@ -276,7 +285,6 @@ impl<'a> Plan<'a> {
             patch_i16,
             packed,
             padded,
-            wide,
             ..
         } = arena;
 
@@ -296,16 +304,13 @@ impl<'a> Plan<'a> {
                     input: &[i8],
                     patch: &mut [i16],
                     scratch: (&mut [i8], &mut [i32]),
-                    wide: &mut int8_wide::WideScratch,
                     output: &mut [i8]| match kernel {
-            Int8Kernel::Reference => {
+            // `Wide` comes here only where nothing can be prepared (no 64-bit atomics).
+            Int8Kernel::Reference | Int8Kernel::Wide => {
                 int8::conv(shape, layer, zero_in, zero_out, input, patch, output)
             }
             Int8Kernel::PackedPairs => {
                 int8_m4::conv(shape, layer, zero_in, zero_out, input, scratch, output)
-            }
-            Int8Kernel::Wide => {
-                int8_wide::conv(shape, layer, zero_in, zero_out, input, patch, wide, output)
             }
         };
         let b1 = prefix_mut(i8_b, CONV1.output_len());
@@ -316,7 +321,6 @@ impl<'a> Plan<'a> {
             prefix(i8_a, CONV1.input_len()),
             patch_i16,
             (padded.as_mut_slice(), packed.as_mut_slice()),
-            wide,
             b1,
         );
         let a2_out = prefix_mut(i8_a, CONV2.output_len());
@@ -327,7 +331,6 @@ impl<'a> Plan<'a> {
             prefix(i8_b, CONV2.input_len()),
             patch_i16,
             (padded.as_mut_slice(), packed.as_mut_slice()),
-            wide,
             a2_out,
         );
         let b3 = prefix_mut(i8_b, CONV3.output_len());
@@ -338,7 +341,6 @@ impl<'a> Plan<'a> {
             prefix(i8_a, CONV3.input_len()),
             patch_i16,
             (padded.as_mut_slice(), packed.as_mut_slice()),
-            wide,
             b3,
         );
         let a4_out = prefix_mut(i8_a, FC1.output_len());

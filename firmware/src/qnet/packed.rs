@@ -1,10 +1,10 @@
-//! The host's int8 forward pass on weights prepared once: [`PackedPlan`].
+//! The host's int8 forward pass on weights prepared once: [`Prepared`], shared by any number of
+//! decisions in a [`PackedPlan`], or kept in a host [`super::Arena`] by [`Plan::forward_i8`]
+//! ([`super::Int8Kernel::Wide`]).
 //!
-//! A [`Plan`] borrows the blob's weights as they are stored, OIHW bytes; a `PackedPlan` is built
-//! from a plan once (the layering is blob → validated `Plan` → prepared `PackedPlan`, each
-//! immutable) and holds every requantised layer's weights transposed to `[input tap][output
-//! channel]` with its requantisation parameters decoded, so that any number of decisions share
-//! one copy (293 kB, within a host core's L2 cache) instead of each building its own.
+//! A [`Plan`] borrows the blob's weights as they are stored, OIHW bytes; a [`Prepared`] holds
+//! every requantised layer's weights transposed to `[input tap][output channel]` with its
+//! requantisation parameters decoded (293 kB, within a host core's L2 cache).
 //!
 //! The pass goes from the **nonzero** centred inputs `p = x − z_in` of each layer, kept as a
 //! list of [`Tap`]s: a state's 13 one-hot category planes hold one 1 per cell and tick between
@@ -12,13 +12,19 @@
 //! zero point is exactly 0 (about 87 % of conv1's, conv2's and conv3's outputs). An input `p` at
 //! `(c, y, x)` adds `p · w[·][c][ky][kx]` to all output channels of every output position whose
 //! kernel covers it (`ky = y + pad − oy·stride`); one row of the transposed weights holds those
-//! channels contiguously, which the compiler vectorises. A dense layer is a convolution with one
+//! channels contiguously, which the compiler vectorises (16-bit products: `|p · w| ≤ 255 · 128`
+//! is exact in an i16, widened and summed in i32). A dense layer is a convolution with one
 //! position. Requantising a layer's outputs writes the next layer's list directly.
+//!
+//! conv1's inputs take few distinct values (a category is `q(1) − z`, the load plane one of four
+//! levels), so conv1 sums the *weights* of the inputs of each value in i16 lanes (adds only, no
+//! multiply; flushed to i32 every 256 inputs, so no lane can overflow) and multiplies each sum by
+//! its value once: `Σ p·w = v · Σ w` when every `p` is `v`.
 //!
 //! Integer sums are exact in any order, so the accumulators, and everything after them, are the
 //! reference kernels' bit for bit (`model/tests/int8_kernels.rs`, and `cargo xtask qemu` for the
-//! Cortex-M4F's own pass). 293 kB is far beyond a Cortex-M4F's RAM: the firmware's decisions use
-//! [`Plan::forward_i8`]; a `PackedPlan` is for hosts (the simulator's decisions).
+//! Cortex-M4F's own pass). 293 kB is far beyond a Cortex-M4F's RAM: there, [`Plan::forward_i8`]
+//! runs [`super::Int8Kernel::PackedPairs`].
 
 use super::arch::{LayerShape, ACTIONS, CONV1, CONV2, CONV3, FC1, FC2};
 use super::int8::{le_i32, Int8Layer};
@@ -36,87 +42,175 @@ struct Tap {
     p: i16,
 }
 
+/// Output channels requantised together: a group whose accumulators all requantise to the zero
+/// point (most of them) is skipped after one vectorised comparison.
+const GROUP: usize = 16;
+
+/// Inputs of one value summed in i16 lanes before they are flushed: each input adds at most one
+/// weight (|w| ≤ 128) to a lane, and `256 · 128 = 2^15` fits (−2^15 is an i16, and 256 · 127 <
+/// 2^15).
+const FLUSH: usize = 256;
+
+/// At most this many distinct input values take conv1's sum-of-weights path.
+const VALUES: usize = 4;
+
 /// One requantised layer prepared for the scatter. `rows[t][o]` is the weight of input tap `t`
 /// (OIHW order within a filter: `(c · kernel_h + ky) · kernel_w + kx`) for output channel `o`;
 /// `POS` is the number of output positions (`out_h · out_w`).
 struct Scatter<const TAPS: usize, const OUT: usize, const POS: usize> {
     rows: [[i8; OUT]; TAPS],
     bias: [i32; OUT],
-    /// The loader refuses a multiplier ≤ 0 and a shift outside 0..=62.
-    multiplier: [u64; OUT],
+    /// The loader refuses a multiplier ≤ 0 (taken as 0 here) and a shift outside 0..=62.
+    multiplier: [u32; OUT],
     shift: [u32; OUT],
+    /// The largest `a = bias + acc` that requantises to the zero point (see [`quiet_limit`]).
+    quiet: [i32; OUT],
+}
+
+/// The largest `a` for which the requantised ReLU output is the zero point: `a ≤ 0`, or
+/// `(a·m + 2^(n−1)) >> n = 0`, i.e. `a·m ≤ 2^n − 2^(n−1) − 1`. `i32::MAX` when every `a` is.
+fn quiet_limit(multiplier: u32, shift: u32) -> i32 {
+    let n = shift.min(62);
+    let half = (1u64 << n) >> 1;
+    let below = (1u64 << n) - half - 1;
+    match u64::from(multiplier) {
+        0 => i32::MAX,
+        m => (below / m).min(i32::MAX as u64) as i32,
+    }
 }
 
 impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, POS> {
-    /// Transpose `layer`'s weights (validated by the loader to be `OUT × TAPS` bytes).
-    fn new(layer: &Int8Layer<'_>) -> Self {
-        let mut rows = [[0i8; OUT]; TAPS];
+    const fn new() -> Self {
+        Scatter {
+            rows: [[0; OUT]; TAPS],
+            bias: [0; OUT],
+            multiplier: [0; OUT],
+            shift: [0; OUT],
+            quiet: [0; OUT],
+        }
+    }
+
+    /// Transpose `layer`'s weights (validated by the loader to be `OUT × TAPS` bytes) in place.
+    fn fill(&mut self, layer: &Int8Layer<'_>) {
         for (o, filter) in layer.weights.chunks_exact(TAPS).enumerate() {
-            for (row, &w) in rows.iter_mut().zip(filter) {
+            for (row, &w) in self.rows.iter_mut().zip(filter) {
                 if let Some(slot) = row.get_mut(o) {
                     *slot = w as i8;
                 }
             }
         }
-        let (mut bias, mut multiplier, mut shift) = ([0; OUT], [0; OUT], [0; OUT]);
         for (o, rq) in layer.requant().enumerate().take(OUT) {
-            if let (Some(b), Some(m), Some(s)) =
-                (bias.get_mut(o), multiplier.get_mut(o), shift.get_mut(o))
-            {
+            let slots = (
+                self.bias.get_mut(o),
+                self.multiplier.get_mut(o),
+                self.shift.get_mut(o),
+                self.quiet.get_mut(o),
+            );
+            if let (Some(b), Some(m), Some(s), Some(q)) = slots {
                 *b = rq.bias;
-                *m = rq.multiplier.max(0) as u64;
+                *m = rq.multiplier.max(0) as u32;
                 *s = rq.shift;
+                *q = quiet_limit(*m, *s);
             }
         }
-        Scatter {
-            rows,
-            bias,
-            multiplier,
-            shift,
+    }
+
+    /// Call `add(row, sums)` for every output position covered by `tap`, with `row` its weights
+    /// for all output channels and `sums` that position's accumulators.
+    #[inline(always)]
+    fn scatter<A>(
+        &self,
+        shape: &LayerShape,
+        tap: &Tap,
+        acc: &mut [[A; OUT]; POS],
+        add: impl Fn(&[i8; OUT], &mut [A; OUT]),
+    ) {
+        let (c, y, x) = (usize::from(tap.c), usize::from(tap.y), usize::from(tap.x));
+        let (oy0, oy1) = covering(y, shape.pad, shape.stride, shape.kernel_h, shape.out_h);
+        let (ox0, ox1) = covering(x, shape.pad, shape.stride, shape.kernel_w, shape.out_w);
+        for oy in oy0..oy1 {
+            // oy ≥ oy0 keeps y + pad − oy·stride in 0..kernel_h.
+            let ky = y + shape.pad - oy * shape.stride;
+            let rows = self.rows.get((c * shape.kernel_h + ky) * shape.kernel_w..);
+            let sums = acc.get_mut(oy * shape.out_w..);
+            let (Some(rows), Some(sums)) = (rows, sums) else {
+                continue;
+            };
+            for ox in ox0..ox1 {
+                let kx = x + shape.pad - ox * shape.stride;
+                if let (Some(row), Some(sum)) = (rows.get(kx), sums.get_mut(ox)) {
+                    add(row, sum);
+                }
+            }
         }
     }
 
     /// The layer's int32 accumulators (without bias) at every output position, `[pos][o]`,
-    /// from the nonzero inputs `taps`.
-    fn accumulate(&self, shape: &LayerShape, taps: &[Tap]) -> [[i32; OUT]; POS] {
-        let mut acc = [[0i32; OUT]; POS];
+    /// from the nonzero inputs `taps`, into `acc` (zeroed first).
+    #[inline(always)]
+    fn accumulate(&self, shape: &LayerShape, taps: &[Tap], acc: &mut [[i32; OUT]; POS]) {
+        *acc = [[0; OUT]; POS];
         for tap in taps {
-            let (c, y, x, p) = (
-                usize::from(tap.c),
-                usize::from(tap.y),
-                usize::from(tap.x),
-                i32::from(tap.p),
-            );
-            let (oy0, oy1) = covering(y, shape.pad, shape.stride, shape.kernel_h, shape.out_h);
-            let (ox0, ox1) = covering(x, shape.pad, shape.stride, shape.kernel_w, shape.out_w);
-            for oy in oy0..oy1 {
-                // oy ≥ oy0 keeps y + pad − oy·stride in 0..kernel_h.
-                let ky = y + shape.pad - oy * shape.stride;
-                let rows = self.rows.get((c * shape.kernel_h + ky) * shape.kernel_w..);
-                let sums = acc.get_mut(oy * shape.out_w..);
-                let (Some(rows), Some(sums)) = (rows, sums) else {
-                    continue;
-                };
-                for ox in ox0..ox1 {
-                    let kx = x + shape.pad - ox * shape.stride;
-                    let (Some(row), Some(sum)) = (rows.get(kx), sums.get_mut(ox)) else {
-                        continue;
-                    };
-                    for (a, &w) in sum.iter_mut().zip(row) {
-                        *a = a.wrapping_add(p * i32::from(w));
-                    }
+            let p = tap.p;
+            self.scatter(shape, tap, acc, |row, sum| {
+                for (a, &w) in sum.iter_mut().zip(row) {
+                    // |p · w| ≤ 255 · 128 < 2^15: the 16-bit product is exact.
+                    *a = a.wrapping_add(i32::from(p.wrapping_mul(i16::from(w))));
                 }
+            });
+        }
+    }
+
+    /// [`Scatter::accumulate`] for inputs that take at most [`VALUES`] distinct values: per
+    /// value `v`, the weights of its inputs summed in i16 lanes (flushed every [`FLUSH`]
+    /// inputs), times `v`. Otherwise the general scatter.
+    #[inline(always)]
+    fn accumulate_by_value(
+        &self,
+        shape: &LayerShape,
+        taps: &[Tap],
+        acc: &mut [[i32; OUT]; POS],
+        sums: &mut [[i16; OUT]; POS],
+    ) {
+        let mut values = [0i16; VALUES];
+        let mut distinct = 0;
+        for tap in taps {
+            if !values.iter().take(distinct).any(|&v| v == tap.p) {
+                match values.get_mut(distinct) {
+                    Some(slot) => *slot = tap.p,
+                    None => return self.accumulate(shape, taps, acc),
+                }
+                distinct += 1;
             }
         }
-        acc
+        *acc = [[0; OUT]; POS];
+        for &v in values.iter().take(distinct) {
+            let mut pending = 0;
+            *sums = [[0; OUT]; POS];
+            for tap in taps.iter().filter(|t| t.p == v) {
+                self.scatter(shape, tap, sums, |row, sum| {
+                    for (s, &w) in sum.iter_mut().zip(row) {
+                        *s = s.wrapping_add(i16::from(w));
+                    }
+                });
+                pending += 1;
+                if pending == FLUSH {
+                    flush(acc, sums, v);
+                    pending = 0;
+                }
+            }
+            flush(acc, sums, v);
+        }
     }
 
     /// Requantise `acc` with ReLU (as [`super::requant::requantize_relu`]) and list the outputs
     /// that are not the zero point, as `p = out − zero_out`, into `next`; returns how many.
     ///
-    /// With `a = bias + acc` and `m > 0`: for `a ≤ 0` the rescaled value is ≤ 0 and ReLU gives
-    /// the zero point; for `a > 0` it is `(a·m + 2^(n−1)) >> n` (an exact u64, below 2^62),
-    /// clamped to `127 − zero_out`. Taking `max(a, 0)` computes both without a branch.
+    /// With `a = bias + acc` and `m > 0`: for `a ≤ quiet` the output is the zero point (a group
+    /// of [`GROUP`] channels all at it is skipped); for `a > 0` it is `(a·m + 2^(n−1)) >> n` (an
+    /// exact u64, below 2^62), clamped to `127 − zero_out`. Taking `max(a, 0)` computes both
+    /// without a branch.
+    #[inline(always)]
     fn requantize(
         &self,
         shape: &LayerShape,
@@ -129,84 +223,121 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
         let mut count = 0;
         for (pos, sums) in acc.iter().enumerate() {
             let (y, x) = ((pos / shape.out_w) as u8, (pos % shape.out_w) as u8);
-            let channels = sums
-                .iter()
-                .zip(&self.bias)
-                .zip(self.multiplier.iter().zip(&self.shift));
-            for (o, ((&a, &b), (&m, &n))) in channels.enumerate() {
-                let a = a.wrapping_add(b).max(0) as u64;
-                let half = (1u64 << n) >> 1;
-                let v = ((a * m + half) >> n).min(top);
-                let tap = Tap {
-                    c: o as u16,
-                    y,
-                    x,
-                    p: v as i16,
-                };
-                if let Some(slot) = next.get_mut(count) {
-                    *slot = tap;
+            let groups = sums
+                .chunks(GROUP)
+                .zip(self.bias.chunks(GROUP))
+                .zip(self.quiet.chunks(GROUP));
+            for (g, ((sums, bias), quiet)) in groups.enumerate() {
+                let live = sums
+                    .iter()
+                    .zip(bias)
+                    .zip(quiet)
+                    .fold(0u32, |any, ((&a, &b), &q)| any | u32::from(a.wrapping_add(b) > q));
+                if live == 0 {
+                    continue;
                 }
-                count += usize::from(v != 0);
+                let base = g * GROUP;
+                let params = self
+                    .multiplier
+                    .get(base..)
+                    .unwrap_or_default()
+                    .iter()
+                    .zip(self.shift.get(base..).unwrap_or_default());
+                for (k, ((&a, &b), (&m, &n))) in sums.iter().zip(bias).zip(params).enumerate() {
+                    let a = a.wrapping_add(b).max(0) as u64;
+                    let half = (1u64 << n) >> 1;
+                    let v = ((a * u64::from(m) + half) >> n).min(top);
+                    let tap = Tap {
+                        c: (base + k) as u16,
+                        y,
+                        x,
+                        p: v as i16,
+                    };
+                    if let Some(slot) = next.get_mut(count) {
+                        *slot = tap;
+                    }
+                    count += usize::from(v != 0);
+                }
             }
         }
         count
     }
 }
 
-/// A [`Plan`] with its weights prepared for the host's scatter kernels (see the module docs).
-/// It keeps the plan it was built from, so it can never run weights of another blob.
-pub struct PackedPlan<'a> {
-    plan: Plan<'a>,
+/// `acc += v · sums`, then `sums = 0`.
+fn flush<const OUT: usize, const POS: usize>(
+    acc: &mut [[i32; OUT]; POS],
+    sums: &mut [[i16; OUT]; POS],
+    v: i16,
+) {
+    let v = i32::from(v);
+    for (a, s) in acc.iter_mut().zip(sums.iter_mut()) {
+        for (a, s) in a.iter_mut().zip(s.iter_mut()) {
+            *a = a.wrapping_add(v.wrapping_mul(i32::from(*s)));
+            *s = 0;
+        }
+    }
+}
+
+/// Every requantised layer's weights prepared for the scatter kernels (see the module docs),
+/// 306 kB. Built in place ([`Prepared::fill`]) so that no copy of it ever sits on a stack.
+pub(crate) struct Prepared {
     conv1: Scatter<{ CONV1.taps() }, { CONV1.out_channels }, { CONV1.out_h * CONV1.out_w }>,
     conv2: Scatter<{ CONV2.taps() }, { CONV2.out_channels }, { CONV2.out_h * CONV2.out_w }>,
     conv3: Scatter<{ CONV3.taps() }, { CONV3.out_channels }, { CONV3.out_h * CONV3.out_w }>,
     fc1: Scatter<{ FC1.taps() }, { FC1.out_channels }, 1>,
 }
 
-impl<'a> PackedPlan<'a> {
-    /// Prepare `plan`'s weights. 293 kB by value: a host puts it in a `Box` or an `Arc`.
-    pub fn new(plan: Plan<'a>) -> Self {
-        let [l1, l2, l3, l4, _] = &plan.int8;
-        PackedPlan {
-            conv1: Scatter::new(l1),
-            conv2: Scatter::new(l2),
-            conv3: Scatter::new(l3),
-            fc1: Scatter::new(l4),
-            plan,
+impl Prepared {
+    /// All weights zero: [`Prepared::fill`] before use.
+    pub(crate) const fn new() -> Self {
+        Prepared {
+            conv1: Scatter::new(),
+            conv2: Scatter::new(),
+            conv3: Scatter::new(),
+            fc1: Scatter::new(),
         }
     }
 
-    /// The plan these weights were prepared from.
-    pub fn plan(&self) -> &Plan<'a> {
-        &self.plan
+    /// Prepare `plan`'s weights in place.
+    pub(crate) fn fill(&mut self, plan: &Plan<'_>) {
+        let [l1, l2, l3, l4, _] = &plan.int8;
+        self.conv1.fill(l1);
+        self.conv2.fill(l2);
+        self.conv3.fill(l3);
+        self.fc1.fill(l4);
     }
 
-    /// The int8 forward pass: the same bits as [`Plan::forward_i8`], no arena (about 32 kB of
-    /// stack).
-    pub fn forward_i8(&self, input: &[f32; INPUT_LEN]) -> QValuesI8 {
-        let plan = &self.plan;
+    /// The int8 forward pass of `plan`, whose weights these are: the same bits as the reference
+    /// kernels. About 40 kB of stack.
+    pub(crate) fn forward_i8(&self, plan: &Plan<'_>, input: &[f32; INPUT_LEN]) -> QValuesI8 {
         let [a0, a1, a2, a3, a4] = plan.header.activations;
         let z = |a: TensorQuant| a.zero_point;
 
         let mut taps = [Tap::default(); INPUT_LEN];
         let n = input_taps(input, a0, &mut taps);
-        let acc = self
-            .conv1
-            .accumulate(&CONV1, taps.get(..n).unwrap_or_default());
+        let mut acc1 = [[0; CONV1.out_channels]; CONV1.out_h * CONV1.out_w];
+        let mut sums1 = [[0; CONV1.out_channels]; CONV1.out_h * CONV1.out_w];
+        self.conv1.accumulate_by_value(
+            &CONV1,
+            taps.get(..n).unwrap_or_default(),
+            &mut acc1,
+            &mut sums1,
+        );
         let mut taps1 = [Tap::default(); CONV1.output_len()];
-        let n = self.conv1.requantize(&CONV1, &acc, z(a1), &mut taps1);
+        let n = self.conv1.requantize(&CONV1, &acc1, z(a1), &mut taps1);
 
-        let acc = self
-            .conv2
-            .accumulate(&CONV2, taps1.get(..n).unwrap_or_default());
+        let mut acc2 = [[0; CONV2.out_channels]; CONV2.out_h * CONV2.out_w];
+        self.conv2
+            .accumulate(&CONV2, taps1.get(..n).unwrap_or_default(), &mut acc2);
         let mut taps2 = [Tap::default(); CONV2.output_len()];
-        let n = self.conv2.requantize(&CONV2, &acc, z(a2), &mut taps2);
+        let n = self.conv2.requantize(&CONV2, &acc2, z(a2), &mut taps2);
 
-        let acc = self
-            .conv3
-            .accumulate(&CONV3, taps2.get(..n).unwrap_or_default());
+        let mut acc3 = [[0; CONV3.out_channels]; CONV3.out_h * CONV3.out_w];
+        self.conv3
+            .accumulate(&CONV3, taps2.get(..n).unwrap_or_default(), &mut acc3);
         let mut taps3 = [Tap::default(); CONV3.output_len()];
-        let n = self.conv3.requantize(&CONV3, &acc, z(a3), &mut taps3);
+        let n = self.conv3.requantize(&CONV3, &acc3, z(a3), &mut taps3);
         // fc1 reads conv3's output flattened C, H, W: input index c · (H · W) + y · W + x.
         let positions = CONV3.out_h * CONV3.out_w;
         for tap in taps3.iter_mut().take(n) {
@@ -221,11 +352,11 @@ impl<'a> PackedPlan<'a> {
             };
         }
 
-        let acc = self
-            .fc1
-            .accumulate(&FC1, taps3.get(..n).unwrap_or_default());
+        let mut acc4 = [[0; FC1.out_channels]; 1];
+        self.fc1
+            .accumulate(&FC1, taps3.get(..n).unwrap_or_default(), &mut acc4);
         let mut taps4 = [Tap::default(); FC1.output_len()];
-        let n = self.fc1.requantize(&FC1, &acc, z(a4), &mut taps4);
+        let n = self.fc1.requantize(&FC1, &acc4, z(a4), &mut taps4);
 
         // fc2: two accumulators, not requantised, from the blob's `[out][in]` weights.
         let [.., l5] = &plan.int8;
@@ -247,13 +378,45 @@ impl<'a> PackedPlan<'a> {
     }
 }
 
+/// A [`Plan`] with its weights prepared for the host's scatter kernels (see the module docs),
+/// shared by any number of decisions. It keeps the plan it was built from, so it can never run
+/// weights of another blob.
+pub struct PackedPlan<'a> {
+    plan: Plan<'a>,
+    prepared: Prepared,
+}
+
+impl<'a> PackedPlan<'a> {
+    /// Prepare `plan`'s weights. 306 kB by value: a host puts it in a `Box` or an `Arc`.
+    pub fn new(plan: Plan<'a>) -> Self {
+        let mut packed = PackedPlan {
+            plan,
+            prepared: Prepared::new(),
+        };
+        packed.prepared.fill(&plan);
+        packed
+    }
+
+    /// The plan these weights were prepared from.
+    pub fn plan(&self) -> &Plan<'a> {
+        &self.plan
+    }
+
+    /// The int8 forward pass: the same bits as [`Plan::forward_i8`], no arena (about 40 kB of
+    /// stack).
+    pub fn forward_i8(&self, input: &[f32; INPUT_LEN]) -> QValuesI8 {
+        self.prepared.forward_i8(&self.plan, input)
+    }
+}
+
 /// The nonzero centred inputs of the state tensor (`[plane][tick][cell]`) quantised by `quant`,
-/// into `taps`; returns how many. 0.0 (and NaN) quantise to the zero point (`p = 0`), so only the
-/// other values are quantised, each as [`super::requant::quantize_input`] does.
+/// into `taps`; returns how many. 0.0 (and NaN) quantise to the zero point (`p = 0`), 1.0 to
+/// `q(1)`; the other values are quantised each as [`super::requant::quantize_input`] does.
+#[inline(never)]
 fn input_taps(input: &[f32; INPUT_LEN], quant: TensorQuant, taps: &mut [Tap]) -> usize {
     let shape = &CONV1;
     let z = quant.zero_point.clamp(-128, 127);
-    let one = quantize_input(1.0, quant.scale, quant.zero_point);
+    let one = (i32::from(quantize_input(1.0, quant.scale, quant.zero_point)) - z) as i16;
     let mut count = 0;
     for (r, row) in input.chunks_exact(shape.in_w).enumerate() {
         // Rows of the tensor (one plane, one tick) that are all zero, skipped whole.
@@ -261,22 +424,26 @@ fn input_taps(input: &[f32; INPUT_LEN], quant: TensorQuant, taps: &mut [Tap]) ->
             continue;
         }
         let (c, y) = ((r / shape.in_h) as u16, (r % shape.in_h) as u8);
+        // A row of zeros and ones only (the category planes) takes no quantisation.
+        let binary = row
+            .iter()
+            .fold(true, |all, v| all & ((v.to_bits() << 1) == 0 || *v == 1.0));
         for (x, &v) in row.iter().enumerate() {
-            let bits = v.to_bits() << 1;
-            let q = if bits == 0 {
-                z
-            } else if v == 1.0 {
-                i32::from(one)
+            let p = if binary {
+                if v == 1.0 {
+                    one
+                } else {
+                    0
+                }
             } else {
-                i32::from(quantize_input(v, quant.scale, quant.zero_point))
+                (i32::from(quantize_input(v, quant.scale, quant.zero_point)) - z) as i16
             };
-            let p = q - z;
             if let Some(slot) = taps.get_mut(count) {
                 *slot = Tap {
                     c,
                     y,
                     x: x as u8,
-                    p: p as i16,
+                    p,
                 };
             }
             count += usize::from(p != 0);
