@@ -81,7 +81,9 @@ fn kernels_agree_on_random_and_sparse_states() {
     // Values in [0, 1] other than the window's levels: more distinct conv1 inputs than the
     // sum-of-weights path takes, and rows that need quantising.
     states.push(std::array::from_fn(|_| rng.gen_range(0.0f32..=1.0)));
-    states.push(std::array::from_fn(|i| [0.0, 0.2, 0.4, 0.6, 0.8, 1.0][i % 6]));
+    states.push(std::array::from_fn(|i| {
+        [0.0, 0.2, 0.4, 0.6, 0.8, 1.0][i % 6]
+    }));
     assert_kernels_agree(&plan, &states);
 }
 

@@ -42,15 +42,12 @@ mod host {
         }
 
         /// The int8 pass of `plan` on its prepared weights, preparing them first unless they
-        /// are this very plan's. `None` for a plan without a number (never, on these targets).
+        /// are this very plan's (plan numbers start at 1: 0 is none).
         pub(crate) fn forward_i8(
             &mut self,
             plan: &Plan<'_>,
             input: &[f32; INPUT_LEN],
         ) -> Option<QValuesI8> {
-            if plan.id == 0 {
-                return None;
-            }
             if self.plan != plan.id {
                 self.prepared.fill(plan);
                 self.plan = plan.id;
@@ -64,11 +61,6 @@ mod host {
 mod host {
     use super::super::{Plan, QValuesI8};
     use crate::config::INPUT_LEN;
-
-    /// No plan numbers without 64-bit atomics.
-    pub(crate) fn next_plan_id() -> u64 {
-        0
-    }
 
     /// Nothing prepared: the reference kernels run instead.
     pub(crate) struct WideScratch {
@@ -90,4 +82,6 @@ mod host {
     }
 }
 
-pub(crate) use host::{next_plan_id, WideScratch};
+#[cfg(target_has_atomic = "64")]
+pub(crate) use host::next_plan_id;
+pub(crate) use host::WideScratch;

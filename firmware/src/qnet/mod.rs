@@ -114,7 +114,7 @@ const _: () = assert!(
         == if cfg!(target_arch = "arm") {
             27_000
         } else {
-            332_672
+            338_048
         }
 );
 
@@ -198,7 +198,8 @@ pub struct Plan<'a> {
     int8: [Int8Layer<'a>; arch::LAYER_COUNT],
     float: Option<[FloatLayer<'a>; arch::LAYER_COUNT]>,
     /// This validation's number (`int8_wide.rs`): an [`Arena`] keeps weights prepared for it.
-    /// 0 where there are no 64-bit atomics.
+    /// Only where there are 64-bit atomics (not on a Cortex-M4F).
+    #[cfg(target_has_atomic = "64")]
     id: u64,
 }
 
@@ -224,6 +225,7 @@ impl<'a> Plan<'a> {
             },
             int8: loaded.int8,
             float: loaded.float,
+            #[cfg(target_has_atomic = "64")]
             id: int8_wide::next_plan_id(),
         })
     }

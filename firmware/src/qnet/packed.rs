@@ -42,8 +42,8 @@ struct Tap {
     p: i16,
 }
 
-/// Output channels requantised together: a group whose accumulators all requantise to the zero
-/// point (most of them) is skipped after one vectorised comparison.
+/// Output channels listed together: a group whose outputs are all the zero point is skipped
+/// after one vectorised test.
 const GROUP: usize = 16;
 
 /// Inputs of one value summed in i16 lanes before they are flushed: each input adds at most one
@@ -62,21 +62,9 @@ struct Scatter<const TAPS: usize, const OUT: usize, const POS: usize> {
     bias: [i32; OUT],
     /// The loader refuses a multiplier ≤ 0 (taken as 0 here) and a shift outside 0..=62.
     multiplier: [u32; OUT],
-    shift: [u32; OUT],
-    /// The largest `a = bias + acc` that requantises to the zero point (see [`quiet_limit`]).
-    quiet: [i32; OUT],
-}
-
-/// The largest `a` for which the requantised ReLU output is the zero point: `a ≤ 0`, or
-/// `(a·m + 2^(n−1)) >> n = 0`, i.e. `a·m ≤ 2^n − 2^(n−1) − 1`. `i32::MAX` when every `a` is.
-fn quiet_limit(multiplier: u32, shift: u32) -> i32 {
-    let n = shift.min(62);
-    let half = (1u64 << n) >> 1;
-    let below = (1u64 << n) - half - 1;
-    match u64::from(multiplier) {
-        0 => i32::MAX,
-        m => (below / m).min(i32::MAX as u64) as i32,
-    }
+    shift: [u64; OUT],
+    /// `2^(shift − 1)` (0 for a shift of 0): the rounding term.
+    half: [u64; OUT],
 }
 
 impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, POS> {
@@ -86,7 +74,7 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
             bias: [0; OUT],
             multiplier: [0; OUT],
             shift: [0; OUT],
-            quiet: [0; OUT],
+            half: [0; OUT],
         }
     }
 
@@ -104,13 +92,15 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
                 self.bias.get_mut(o),
                 self.multiplier.get_mut(o),
                 self.shift.get_mut(o),
-                self.quiet.get_mut(o),
+                self.half.get_mut(o),
             );
-            if let (Some(b), Some(m), Some(s), Some(q)) = slots {
+            if let (Some(b), Some(m), Some(s), Some(h)) = slots {
+                // The loader keeps shifts in 0..=62 (`requant()` clamps them there).
+                let n = u64::from(rq.shift.min(62));
                 *b = rq.bias;
                 *m = rq.multiplier.max(0) as u32;
-                *s = rq.shift;
-                *q = quiet_limit(*m, *s);
+                *s = n;
+                *h = (1u64 << n) >> 1;
             }
         }
     }
@@ -206,10 +196,11 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
     /// Requantise `acc` with ReLU (as [`super::requant::requantize_relu`]) and list the outputs
     /// that are not the zero point, as `p = out − zero_out`, into `next`; returns how many.
     ///
-    /// With `a = bias + acc` and `m > 0`: for `a ≤ quiet` the output is the zero point (a group
-    /// of [`GROUP`] channels all at it is skipped); for `a > 0` it is `(a·m + 2^(n−1)) >> n` (an
-    /// exact u64, below 2^62), clamped to `127 − zero_out`. Taking `max(a, 0)` computes both
-    /// without a branch.
+    /// With `a = bias + acc` and `m > 0`: for `a ≤ 0` the rescaled value is ≤ 0 and ReLU gives
+    /// the zero point; for `a > 0` it is `(a·m + 2^(n−1)) >> n` (an exact u64, below 2^62),
+    /// clamped to `127 − zero_out`. Taking `max(a, 0)` computes both without a branch, so one
+    /// position's channels are requantised in a loop the compiler vectorises (`vpmuludq`,
+    /// `vpsrlvq`); listing them then skips each group of [`GROUP`] zeros after one test.
     #[inline(always)]
     fn requantize(
         &self,
@@ -221,34 +212,25 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
         // The loader keeps zero points in −128..=127.
         let top = (127 - zero_out.clamp(-128, 127)) as u64;
         let mut count = 0;
+        let mut values = [0u16; OUT];
         for (pos, sums) in acc.iter().enumerate() {
             let (y, x) = ((pos / shape.out_w) as u8, (pos % shape.out_w) as u8);
-            let groups = sums
-                .chunks(GROUP)
-                .zip(self.bias.chunks(GROUP))
-                .zip(self.quiet.chunks(GROUP));
-            for (g, ((sums, bias), quiet)) in groups.enumerate() {
-                let live = sums
-                    .iter()
-                    .zip(bias)
-                    .zip(quiet)
-                    .fold(0u32, |any, ((&a, &b), &q)| any | u32::from(a.wrapping_add(b) > q));
-                if live == 0 {
+            let lanes = values
+                .iter_mut()
+                .zip(sums)
+                .zip(self.bias.iter().zip(&self.multiplier))
+                .zip(self.shift.iter().zip(&self.half));
+            for (((v, &a), (&b, &m)), (&n, &half)) in lanes {
+                let a = a.wrapping_add(b).max(0) as u32;
+                *v = ((u64::from(a) * u64::from(m) + half) >> n).min(top) as u16;
+            }
+            for (g, group) in values.chunks(GROUP).enumerate() {
+                if group.iter().fold(0, |any, &v| any | v) == 0 {
                     continue;
                 }
-                let base = g * GROUP;
-                let params = self
-                    .multiplier
-                    .get(base..)
-                    .unwrap_or_default()
-                    .iter()
-                    .zip(self.shift.get(base..).unwrap_or_default());
-                for (k, ((&a, &b), (&m, &n))) in sums.iter().zip(bias).zip(params).enumerate() {
-                    let a = a.wrapping_add(b).max(0) as u64;
-                    let half = (1u64 << n) >> 1;
-                    let v = ((a * u64::from(m) + half) >> n).min(top);
+                for (k, &v) in group.iter().enumerate() {
                     let tap = Tap {
-                        c: (base + k) as u16,
+                        c: (g * GROUP + k) as u16,
                         y,
                         x,
                         p: v as i16,
