@@ -3,7 +3,8 @@
 //!
 //! The int8 pass runs with each kernel set in the same process, so their ratio is measured in
 //! one run: `reference` (one plain dot product per output, the kernels before `int8_wide`),
-//! `wide` (the host's, what `forward_i8` runs here) and `packed_pairs` (the Cortex-M4F's,
+//! `wide` (the host's, what `forward_i8` runs here: the scatter kernels of `PackedPlan` on
+//! weights prepared into the arena) and `packed_pairs` (the Cortex-M4F's,
 //! compiled for the host), and `PackedPlan::forward_i8` (the simulator's: weights prepared once,
 //! every layer scattered from its nonzero inputs). Two states: a random one (every cell a uniformly drawn category, the
 //! densest input) and a sparse one like the simulator's (80 % of cells Empty, three other

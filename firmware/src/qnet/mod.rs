@@ -105,8 +105,9 @@ pub struct Arena {
 
 /// Size of an [`Arena`] in bytes: on 32-bit Arm 27 000 (int8 2100 + 1120, i16 patch 1792; for
 /// [`Int8Kernel::PackedPairs`] the packed patches of four positions 7168 and the zero-padded
-/// input 4704; f32 4480 + 2048, f32 patch 3584; padding); elsewhere 113 016, with the 86 017
-/// bytes of [`Int8Kernel::Wide`]'s transposed conv1 weights and the bytes they came from.
+/// input 4704; f32 4480 + 2048, f32 patch 3584; padding); elsewhere 338 048, with the 311 048
+/// bytes of [`Int8Kernel::Wide`]'s prepared weights (every requantised layer transposed, and
+/// its requantisation parameters) and the number of the plan they came from.
 pub const ARENA_BYTES: usize = core::mem::size_of::<Arena>();
 
 const _: () = assert!(
@@ -128,8 +129,9 @@ pub enum Int8Kernel {
     /// Two MACs per 64-bit multiply-accumulate (`SMLAL`) on packed operands: the Cortex-M4F's
     /// kernels (`int8_m4.rs`).
     PackedPairs,
-    /// conv1 scattered over the nonzero taps of sparse patches, the rest by the reference dot
-    /// products (which vectorise): the host's kernels (`int8_wide.rs`).
+    /// Every layer scattered from its nonzero inputs on weights prepared into the arena (the
+    /// kernels of [`PackedPlan`]): the host's kernels (`int8_wide.rs`, `packed.rs`). Where there
+    /// are no 64-bit atomics to number plans with, the reference kernels.
     Wide,
 }
 
