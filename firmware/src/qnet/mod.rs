@@ -105,8 +105,9 @@ pub struct Arena {
 
 /// Size of an [`Arena`] in bytes: on 32-bit Arm 27 000 (int8 2100 + 1120, i16 patch 1792; for
 /// [`Int8Kernel::PackedPairs`] the packed patches of four positions 7168 and the zero-padded
-/// input 4704; f32 4480 + 2048, f32 patch 3584; padding); elsewhere 113 016, with the 86 017
-/// bytes of [`Int8Kernel::Wide`]'s transposed conv1 weights and the bytes they came from.
+/// input 4704; f32 4480 + 2048, f32 patch 3584; padding); elsewhere 338 048, with the 311 048
+/// bytes of [`Int8Kernel::Wide`]'s prepared weights (every requantised layer transposed, and
+/// its requantisation parameters) and the number of the plan they came from.
 pub const ARENA_BYTES: usize = core::mem::size_of::<Arena>();
 
 const _: () = assert!(
@@ -114,7 +115,7 @@ const _: () = assert!(
         == if cfg!(target_arch = "arm") {
             27_000
         } else {
-            113_016
+            338_048
         }
 );
 
@@ -128,8 +129,9 @@ pub enum Int8Kernel {
     /// Two MACs per 64-bit multiply-accumulate (`SMLAL`) on packed operands: the Cortex-M4F's
     /// kernels (`int8_m4.rs`).
     PackedPairs,
-    /// conv1 scattered over the nonzero taps of sparse patches, the rest by the reference dot
-    /// products (which vectorise): the host's kernels (`int8_wide.rs`).
+    /// Every layer scattered from its nonzero inputs on weights prepared into the arena (the
+    /// kernels of [`PackedPlan`]): the host's kernels (`int8_wide.rs`, `packed.rs`). Where there
+    /// are no 64-bit atomics to number plans with, the reference kernels.
     Wide,
 }
 
@@ -197,6 +199,10 @@ pub struct Plan<'a> {
     header: BlobHeader,
     int8: [Int8Layer<'a>; arch::LAYER_COUNT],
     float: Option<[FloatLayer<'a>; arch::LAYER_COUNT]>,
+    /// This validation's number (`int8_wide.rs`): an [`Arena`] keeps weights prepared for it.
+    /// Only where there are 64-bit atomics (not on a Cortex-M4F).
+    #[cfg(target_has_atomic = "64")]
+    id: u64,
 }
 
 impl fmt::Debug for Plan<'_> {
@@ -221,6 +227,8 @@ impl<'a> Plan<'a> {
             },
             int8: loaded.int8,
             float: loaded.float,
+            #[cfg(target_has_atomic = "64")]
+            id: int8_wide::next_plan_id(),
         })
     }
 
@@ -268,6 +276,11 @@ impl<'a> Plan<'a> {
         input: &[f32; INPUT_LEN],
         arena: &mut Arena,
     ) -> QValuesI8 {
+        if kernel == Int8Kernel::Wide {
+            if let Some(q) = arena.wide.forward_i8(self, input) {
+                return q;
+            }
+        }
         let [a0, a1, a2, a3, a4] = self.header.activations;
         let [l1, l2, l3, l4, l5] = &self.int8;
         let Arena {
@@ -276,7 +289,6 @@ impl<'a> Plan<'a> {
             patch_i16,
             packed,
             padded,
-            wide,
             ..
         } = arena;
 
@@ -296,16 +308,13 @@ impl<'a> Plan<'a> {
                     input: &[i8],
                     patch: &mut [i16],
                     scratch: (&mut [i8], &mut [i32]),
-                    wide: &mut int8_wide::WideScratch,
                     output: &mut [i8]| match kernel {
-            Int8Kernel::Reference => {
+            // `Wide` comes here only where nothing can be prepared (no 64-bit atomics).
+            Int8Kernel::Reference | Int8Kernel::Wide => {
                 int8::conv(shape, layer, zero_in, zero_out, input, patch, output)
             }
             Int8Kernel::PackedPairs => {
                 int8_m4::conv(shape, layer, zero_in, zero_out, input, scratch, output)
-            }
-            Int8Kernel::Wide => {
-                int8_wide::conv(shape, layer, zero_in, zero_out, input, patch, wide, output)
             }
         };
         let b1 = prefix_mut(i8_b, CONV1.output_len());
@@ -316,7 +325,6 @@ impl<'a> Plan<'a> {
             prefix(i8_a, CONV1.input_len()),
             patch_i16,
             (padded.as_mut_slice(), packed.as_mut_slice()),
-            wide,
             b1,
         );
         let a2_out = prefix_mut(i8_a, CONV2.output_len());
@@ -327,7 +335,6 @@ impl<'a> Plan<'a> {
             prefix(i8_b, CONV2.input_len()),
             patch_i16,
             (padded.as_mut_slice(), packed.as_mut_slice()),
-            wide,
             a2_out,
         );
         let b3 = prefix_mut(i8_b, CONV3.output_len());
@@ -338,7 +345,6 @@ impl<'a> Plan<'a> {
             prefix(i8_a, CONV3.input_len()),
             patch_i16,
             (padded.as_mut_slice(), packed.as_mut_slice()),
-            wide,
             b3,
         );
         let a4_out = prefix_mut(i8_a, FC1.output_len());
