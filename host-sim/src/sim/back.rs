@@ -19,7 +19,7 @@ use crate::sensors::{Detection, Truth};
 use crate::tick::{Aired, PerStation, SentCpm, StationTick, TickRecord};
 use crate::world::{Agent, AgentKind};
 
-use super::inbox::{self, Inbox, Receiver, Sent};
+use super::inbox::{self, Inbox, Receiver};
 use super::obu::{own_bsm, psi_level};
 use super::stages::{lap, StageTimes};
 use super::{reward, Brain, ProtocolFactory, RewardConfig, SimError};
@@ -44,8 +44,8 @@ pub(super) struct Back<'a> {
     pub(super) metrics: Metrics,
     /// The channel's outcome of the tick, kept to reuse its allocations.
     channel_outcome: TickOutcome,
-    /// The CPMs sent last tick, which this tick's inboxes point into.
-    sent: Sent,
+    /// Last tick's decisions: the CPMs this tick's inboxes point into.
+    last: PerStation<Decided>,
     /// The reward's weights, when a learner is trained.
     pub(super) reward: Option<RewardConfig>,
 }
@@ -75,7 +75,7 @@ impl<'a> Back<'a> {
             vehicles: PerStation::new(),
             metrics,
             channel_outcome: TickOutcome::default(),
-            sent: Sent::new(),
+            last: PerStation::new(),
             reward: None,
         }
     }
@@ -123,8 +123,8 @@ impl<'a> Back<'a> {
             let feedback = feedback(&mut self.vehicles, &cfg, aired, &decided);
             learning.feedback(t, &feedback);
         }
-        // What the next tick's inboxes point into.
-        self.sent = decided.into_iter().map(|d| d.cpm).collect();
+        // What the next tick's inboxes point into (a move of the list, not of the CPMs).
+        self.last = decided;
         stages.metrics += lap(&mut clock);
         Ok(row)
     }
@@ -167,7 +167,7 @@ impl<'a> Back<'a> {
         sensed: Vec<Vec<Detection>>,
         learning: Option<&mut (dyn Learning + '_)>,
     ) -> Result<PerStation<Decided>, SimError> {
-        let (obu, sent) = (&self.obu, &self.sent);
+        let (obu, last) = (&self.obu, &self.last);
         let mut decided: Vec<(Decided, Option<Observation>)> = (self.vehicles.as_mut_slice())
             .par_iter_mut()
             .zip(connected.as_slice().par_iter())
@@ -176,7 +176,7 @@ impl<'a> Back<'a> {
                 let objects: Vec<_> = detections.iter().map(|d| d.object).collect();
                 let psi = psi_level(obu, vehicle.inbox.received_bits);
                 let Vehicle { brain, inbox, .. } = vehicle;
-                let cpms = inbox::received(inbox, sent);
+                let cpms = received(inbox, last);
                 let view = ObuView {
                     tick: t,
                     own: own_bsm(ego, t),
@@ -220,7 +220,7 @@ impl<'a> Back<'a> {
                 .filter(|(((_, o), _), _)| o.is_some());
             for ((((d, _), vehicle), ego), &action) in learners.zip(&actions) {
                 let objects: Vec<_> = d.detections.iter().map(|d| d.object).collect();
-                let cpms = inbox::received(&vehicle.inbox, &self.sent);
+                let cpms = received(&vehicle.inbox, &self.last);
                 let view = ObuView {
                     tick: t,
                     own: own_bsm(ego, t),
@@ -251,6 +251,13 @@ impl<'a> Back<'a> {
             self.vehicles.push(vehicle);
         }
     }
+}
+
+/// The CPMs an inbox points to among last tick's decisions, in the order received.
+fn received<'l>(inbox: &Inbox, last: &'l PerStation<Decided>) -> Vec<&'l Cpm> {
+    (inbox.cpms.iter())
+        .filter_map(|&from| last.get(from).and_then(|d| d.cpm.as_ref()))
+        .collect()
 }
 
 /// The learners' rewards of the tick, one per station that took a learner's action, in station

@@ -1,6 +1,6 @@
 //! The channel's deliveries into the receivers' inboxes for the next tick.
 
-use civs_firmware::messages::{Bsm, Cpm};
+use civs_firmware::messages::Bsm;
 
 use crate::channel::MessageKind;
 use crate::tick::{Aired, PerStation, StationIndex};
@@ -14,8 +14,8 @@ pub(super) struct Inbox {
     /// BSMs delivered to it (filled only if its protocol reads them).
     pub(super) bsms: Vec<Bsm>,
     /// The CPMs delivered to it (likewise), in the order received: their senders, as last tick's
-    /// stations (the CPMs are last tick's [`Sent`]; a CPM is kilobytes and hundreds arrive, so
-    /// the OBU gets references to the senders' CPMs, not copies).
+    /// stations (a CPM is kilobytes and hundreds arrive, so the OBU is handed references to the
+    /// CPMs its senders keep until the next tick, not copies).
     pub(super) cpms: Vec<StationIndex>,
     /// Bits it received from other stations (for ψ).
     pub(super) received_bits: u64,
@@ -27,20 +27,9 @@ pub(super) struct Receiver<'v> {
     pub(super) reads: bool,
 }
 
-/// The CPMs the stations sent in a tick, by station: what the next tick's inboxes point into.
-pub(super) type Sent = PerStation<Option<Cpm>>;
-
-/// The CPMs an inbox points to in `sent` (last tick's), in the order received.
-pub(super) fn received<'s>(inbox: &Inbox, sent: &'s Sent) -> Vec<&'s Cpm> {
-    (inbox.cpms.iter())
-        .filter_map(|&from| sent.get(from).and_then(Option::as_ref))
-        .collect()
-}
-
 /// Turn the tick's deliveries into next tick's inboxes: the bits each station received (for ψ)
-/// and, for protocols that read them, the messages (a CPM as its sender's station, pointing
-/// into this tick's [`Sent`]). `receivers` and `connected` (each station's agent, for its BSM)
-/// are the record's stations.
+/// and, for protocols that read them, the messages (a CPM as its sender's station).
+/// `receivers` and `connected` (each station's agent, for its BSM) are the record's stations.
 pub(super) fn deliver(
     mut receivers: PerStation<Receiver<'_>>,
     connected: &PerStation<&Agent>,
