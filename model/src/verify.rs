@@ -234,8 +234,8 @@ pub fn compare_quantised(
         let t = tract_raw(&model, state)?;
         r.raw_exact += usize::from(t == fw.raw);
         agree += usize::from((t[0] > t[1]) == (fw.raw[0] > fw.raw[1]));
-        for k in 0..2 {
-            let d = (i64::from(t[k]) - i64::from(fw.raw[k])).abs();
+        for (k, &tk) in t.iter().enumerate() {
+            let d = (i64::from(tk) - i64::from(fw.raw[k])).abs();
             r.raw_max_abs_diff = r.raw_max_abs_diff.max(d);
             // One accumulator step in real units: q / raw (the same factor for both actions).
             if fw.raw[k] != 0 {
