@@ -3,7 +3,7 @@
 //!
 //! [`Decision::tick`] is exactly the composition of the public stages
 //! [`Decision::project`] → [`Decision::estimate_load`] → [`Decision::push_window`] →
-//! [`Decision::forward_i8`] (→ [`Decision::forward_f32`]) → [`decide`] → [`assemble_cpm`], so
+//! [`Decision::forward_i8`] (→ [`Decision::forward_f32`]) → [`decide`] → [`cpm_of`], so
 //! the Cortex-M image can time each stage by calling them one by one.
 //!
 //! - **Action**: the argmax of the int8 path's raw int32 Q-values `[Q(Transmit), Q(Discard)]`;

@@ -113,7 +113,10 @@ fn clean_run(format: CanFormat, block_size: u8) {
             WireMessage::Decision(d) => got.push(d),
             other => panic!("{other:?}"),
         }
-        if got.last().unwrap().action == civs_firmware::messages::Action::Transmit {
+        // A Transmit is followed by its CPM when the tick has an object to report.
+        if got.last().unwrap().action == civs_firmware::messages::Action::Transmit
+            && !detections(t).is_empty()
+        {
             assert!(matches!(
                 host.receive(&mut host_end).unwrap(),
                 WireMessage::TransmitCpm(_)

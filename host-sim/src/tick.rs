@@ -161,7 +161,7 @@ pub struct StationTick {
     pub detected: Vec<u32>,
     /// Its network-load level ψ this tick, 1–5 (from the bits it received the tick before).
     pub psi: u8,
-    /// The CPM it sent this tick, if any (a Transmit, for `drl`).
+    /// The CPM it sent this tick, if any (for `drl`: a Transmit with an object to report).
     pub cpm: Option<SentCpm>,
 }
 
@@ -176,18 +176,67 @@ pub struct Message {
     pub bits: u32,
 }
 
-/// Everything the stations did in one tick, before the channel carries it.
+/// Everything the stations did in one tick, before the channel carries it. Every message is
+/// from one of its stations (the constructors check it), so the channel's groups of deliveries
+/// line up with [`TickRecord::messages`] one for one.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TickRecord {
-    /// The tick.
-    pub tick: u32,
-    /// The connected vehicles present, in the order the channel is given them.
-    pub stations: PerStation<StationTick>,
-    /// Every message of the tick, in the order the channel carries (and groups) them.
-    pub messages: Vec<Message>,
+    tick: u32,
+    stations: PerStation<StationTick>,
+    messages: Vec<Message>,
+}
+
+/// A message of a hand-built [`TickRecord`] names no station of it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("message {index} is from {from}, but the tick has {stations} stations")]
+pub struct MessageFromNoStation {
+    /// The message's position.
+    pub index: usize,
+    /// The station it names.
+    pub from: StationIndex,
+    /// How many stations the tick has.
+    pub stations: usize,
 }
 
 impl TickRecord {
+    /// A record with the given messages (in the order the channel carries them), each from one
+    /// of `stations`; a message from no station is refused.
+    pub fn with_messages(
+        tick: u32,
+        stations: PerStation<StationTick>,
+        messages: Vec<Message>,
+    ) -> Result<Self, MessageFromNoStation> {
+        if let Some((index, m)) =
+            (messages.iter().enumerate()).find(|(_, m)| stations.get(m.from).is_none())
+        {
+            return Err(MessageFromNoStation {
+                index,
+                from: m.from,
+                stations: stations.len(),
+            });
+        }
+        Ok(TickRecord {
+            tick,
+            stations,
+            messages,
+        })
+    }
+
+    /// The tick.
+    pub fn tick(&self) -> u32 {
+        self.tick
+    }
+
+    /// The connected vehicles present, in the order the channel is given them.
+    pub fn stations(&self) -> &PerStation<StationTick> {
+        &self.stations
+    }
+
+    /// Every message of the tick, in the order the channel carries (and groups) them.
+    pub fn messages(&self) -> &[Message] {
+        &self.messages
+    }
+
     /// The tick's record: every station's BSM of `bsm_bits`, then its CPM if it sent one, in
     /// station order.
     pub fn new(tick: u32, stations: PerStation<StationTick>, bsm_bits: u32) -> Self {
@@ -236,17 +285,18 @@ impl TickRecord {
             .collect()
     }
 
-    /// The messages as the channel takes them, in the same order.
+    /// The messages as the channel takes them, in the same order (one for one: every message is
+    /// from a station of the record).
     pub fn transmissions(&self) -> Vec<Transmission> {
         (self.messages.iter())
-            .filter_map(|m| {
-                let s = self.stations.get(m.from)?;
-                Some(Transmission {
+            .map(|m| {
+                let s = &self.stations[m.from];
+                Transmission {
                     sender: s.id,
                     position: s.position,
                     kind: m.kind,
                     bits: m.bits,
-                })
+                }
             })
             .collect()
     }

@@ -89,11 +89,9 @@ fn record(
         outcome.deliveries.extend_from_slice(receptions);
     }
     outcome.starts.push(outcome.deliveries.len());
-    let record = TickRecord {
-        tick,
-        stations: stations.into_iter().collect(),
-        messages: messages.into_iter().map(|(m, _)| m).collect(),
-    };
+    let messages = messages.into_iter().map(|(m, _)| m).collect();
+    let record = TickRecord::with_messages(tick, stations.into_iter().collect(), messages)
+        .expect("every message is from a station");
     let aired = Aired {
         record: &record,
         outcome: &outcome,

@@ -33,7 +33,8 @@ pub enum WireMessage {
     },
     /// OBU → host: the decision of a tick.
     Decision(DecisionReport),
-    /// OBU → host, right after a Transmit decision: the CPM to broadcast.
+    /// OBU → host, right after a Transmit decision with an object to report (`policy::cpm_of`):
+    /// the CPM to broadcast.
     TransmitCpm(Cpm),
     /// Host → OBU: forget the state window (a new scenario).
     Reset,

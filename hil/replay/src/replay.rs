@@ -4,14 +4,14 @@
 //! The script is a byte string of wire frames (`firmware/src/wire/FORMAT.md`), exactly what a
 //! host sends an OBU: per tick a `SensorFrame`, the received `V2xBsm` / `V2xCpm`, `EndOfTick`.
 //! [`step`] runs the Decision's public stages in the order of [`Decision::tick`] (project →
-//! estimate_load → push_window → forward_i8 → forward_f32 → decide → assemble_cpm), reading the
+//! estimate_load → push_window → forward_i8 → forward_f32 → decide → cpm_of), reading the
 //! meter between them; a host test checks it gives the same outcome as `Decision::tick`.
 
 use core::fmt::Write;
 
 use civs_firmware::config::MAX_RECEIVED_BSMS;
 use civs_firmware::obu::{Inbox, InboxEvent};
-use civs_firmware::policy::{assemble_cpm, decide, Action, Decision, TickInputs};
+use civs_firmware::policy::{cpm_of, decide, Action, Decision, TickInputs};
 use civs_firmware::wire::{self, Fault, FrameError};
 
 use crate::record::{Cost, Record, Verdict};
@@ -105,10 +105,7 @@ pub fn step(
     let q_f32 = decision.forward_f32();
     let t5 = meter.now();
     let action = decide(&q);
-    let objects = match action {
-        Action::Transmit => assemble_cpm(inputs).objects.len() as u16,
-        Action::Discard => 0,
-    };
+    let objects = cpm_of(action, inputs).map_or(0, |cpm| cpm.objects.len() as u16);
     Record {
         state,
         tick: inputs.tick,

@@ -212,12 +212,15 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
     };
     let mut link = ObuLink::connect("bench-obu", addr, Duration::from_secs(2))?;
     link.reset()?;
+    // A Transmit is followed by its CPM only when the tick has an object to report
+    // (`policy::cpm_of`); the benchmark tick's detections all have finite positions.
+    let cpm_follows = !list(a.detections).is_empty();
     let ping_frames: Vec<Vec<u8>> = (0..a.rounds as u32)
         .map(|n| frames(&[WireMessage::Ping { nonce: n }]).map(|mut f| f.remove(0)))
         .collect::<anyhow::Result<_>>()?;
     // Warm up both ends.
     for t in 0..200u32 {
-        round_trip(&mut link, &frames(&tick(t, a))?)?;
+        round_trip(&mut link, &frames(&tick(t, a))?, cpm_follows)?;
     }
     let mut ping = Vec::with_capacity(a.rounds);
     for (n, f) in ping_frames.iter().enumerate() {
@@ -238,7 +241,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
     let mut rtt = Vec::with_capacity(a.rounds);
     let all = Instant::now();
     for f in &ticks {
-        rtt.push(round_trip(&mut link, f)?);
+        rtt.push(round_trip(&mut link, f, cpm_follows)?);
     }
     let wall = all.elapsed();
     // Pipelined: keep PIPELINE ticks in flight; replies come back in order.
@@ -251,12 +254,12 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
         }
         in_flight += 1;
         if in_flight == PIPELINE {
-            await_decision(&mut link)?;
+            await_decision(&mut link, cpm_follows)?;
             in_flight -= 1;
         }
     }
     for _ in 0..in_flight {
-        await_decision(&mut link)?;
+        await_decision(&mut link, cpm_follows)?;
     }
     let pipelined = all.elapsed();
     // The same ticks decided in this process.
@@ -314,8 +317,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
         let q_f32 = staged.forward_f32();
         lap(4);
         let action = civs_firmware::policy::decide(&q);
-        let cpm = (action == civs_firmware::messages::Action::Transmit)
-            .then(|| civs_firmware::policy::assemble_cpm(&inputs));
+        let cpm = civs_firmware::policy::cpm_of(action, &inputs);
         lap(5);
         std::hint::black_box((q_f32, cpm));
     }
@@ -354,22 +356,27 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
     })
 }
 
-/// Send a tick's datagrams and wait for its `Decision` (and the `TransmitCpm` after a Transmit).
-fn round_trip(link: &mut ObuLink, frames: &[Vec<u8>]) -> anyhow::Result<Duration> {
+/// Send a tick's datagrams and wait for its `Decision` (and the `TransmitCpm` after a Transmit,
+/// when `cpm_follows`).
+fn round_trip(
+    link: &mut ObuLink,
+    frames: &[Vec<u8>],
+    cpm_follows: bool,
+) -> anyhow::Result<Duration> {
     let started = Instant::now();
     for f in frames {
         link.send_raw(f)?;
     }
-    Ok(await_decision(link)? - started)
+    Ok(await_decision(link, cpm_follows)? - started)
 }
 
-/// Wait for the next `Decision` (then its `TransmitCpm` after a Transmit); returns when the
-/// decision arrived.
-fn await_decision(link: &mut ObuLink) -> anyhow::Result<Instant> {
+/// Wait for the next `Decision` (then its `TransmitCpm` after a Transmit, when the tick has an
+/// object to report: `cpm_follows`); returns when the decision arrived.
+fn await_decision(link: &mut ObuLink, cpm_follows: bool) -> anyhow::Result<Instant> {
     loop {
         if let WireMessage::Decision(d) = link.recv()? {
             let at = Instant::now();
-            if d.action == civs_firmware::messages::Action::Transmit {
+            if cpm_follows && d.action == civs_firmware::messages::Action::Transmit {
                 while !matches!(link.recv()?, WireMessage::TransmitCpm(_)) {}
             }
             return Ok(at);

@@ -209,7 +209,7 @@ impl Metrics {
     /// connected vehicle is evaluated against the ground truth.
     pub fn record_tick(&mut self, input: &TickInput<'_>) -> TickRow {
         let (record, outcome) = (input.aired.record, input.aired.outcome);
-        let t = record.tick;
+        let t = record.tick();
         let channel_load = outcome.mean_load;
         let cpms = record.cpms().count();
         // Knowledge older than the window goes; a vehicle that left the traffic is simply no
@@ -233,7 +233,7 @@ impl Metrics {
             tick: t,
             time_s: summary::round6(f64::from(t + 1) * crate::TICK_S),
             agents: input.agents.len(),
-            connected: record.stations.len(),
+            connected: record.stations().len(),
             cpms,
             objects: 0,
             cpm_bytes: 0,
@@ -269,20 +269,20 @@ impl Metrics {
         self.known_now += known_now;
         self.ear_known += ear_known;
         let mut psi_sum = 0u64;
-        for v in &record.stations {
+        for v in record.stations() {
             let level = usize::from(v.psi.clamp(1, PSI_LEVELS as u8)) - 1;
             self.psi[level] += 1;
             self.psi_sent[level] += u64::from(v.cpm.is_some());
             psi_sum += u64::from(v.psi);
         }
         self.ticks += 1;
-        self.vehicle_ticks += record.stations.len() as u64;
-        if !record.stations.is_empty() {
+        self.vehicle_ticks += record.stations().len() as u64;
+        if !record.stations().is_empty() {
             self.ticks_with_vehicles += 1;
             self.channel_load_sum += channel_load;
             self.channel_load_max = self.channel_load_max.max(channel_load);
             row.mean_psi = Some(summary::round6(
-                psi_sum as f64 / record.stations.len() as f64,
+                psi_sum as f64 / record.stations().len() as f64,
             ));
         }
         self.cpms += cpms as u64;
@@ -312,13 +312,13 @@ impl Metrics {
     /// connected vehicles and agents of the tick.
     fn deliveries(&self, input: &TickInput<'_>, slot_by_id: &IdIndex) -> (TickHistory, Tally) {
         let record = input.aired.record;
-        let mut history = TickHistory::new(record.tick, self.slots.len());
+        let mut history = TickHistory::new(record.tick(), self.slots.len());
         let words = history.words();
         // The stations' slots (`NONE`, a slot past every row, for those whose knowledge is not
         // kept: no agent of the tick): one id lookup per station, not per reception.
         const NONE: u32 = u32::MAX;
         let station_slot: PerStation<u32> =
-            (record.stations).map(|v| slot_by_id.get(v.id).map_or(NONE, |s| s as u32));
+            (record.stations()).map(|v| slot_by_id.get(v.id).map_or(NONE, |s| s as u32));
         let messages: Vec<(&Message, &[Delivery])> = input.aired.messages().collect();
         // Per message, the receivers (as slots) it reached; in parallel over messages, each
         // filling its own row, the tallies summed (integers: the split does not matter). One
@@ -390,7 +390,7 @@ impl Metrics {
     ) -> Vec<PairCounts> {
         let r2 = self.config.eval_radius_m * self.config.eval_radius_m;
         let record = input.aired.record;
-        let t = record.tick;
+        let t = record.tick();
         let window = self.aoi.len();
         let words = self.slots.len().div_ceil(64).max(1);
         // Newest first, with their age at this tick.
@@ -404,9 +404,9 @@ impl Metrics {
         // with their position and slot; and per agent slot, the egos whose own cameras detect
         // it this tick (ids that are no agent of the tick match none).
         let current = IdIndex::new(input.agents.iter().map(|a| a.id));
-        let mut egos: Vec<(f32, f32, u32, usize)> = Vec::with_capacity(record.stations.len());
+        let mut egos: Vec<(f32, f32, u32, usize)> = Vec::with_capacity(record.stations().len());
         let mut own = vec![0u64; self.slots.len() * words];
-        for v in &record.stations {
+        for v in record.stations() {
             let (Some(i), Some(ego_slot)) = (current.get(v.id), slot_by_id.get(v.id)) else {
                 continue;
             };

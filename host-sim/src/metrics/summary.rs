@@ -83,7 +83,8 @@ pub struct MetricsSummary {
     pub ear: Option<f64>,
     /// Share of vehicle-ticks at ψ = 1 … 5.
     pub psi_distribution: [f64; PSI_LEVELS],
-    /// Share of vehicle-ticks that sent a CPM (for `drl`: the share of Transmit decisions).
+    /// Share of vehicle-ticks that sent a CPM (for `drl`: the Transmit decisions that had an object
+    /// to report, `policy::cpm_of`).
     pub transmit_share: Option<f64>,
     /// The same per network-load level ψ 1–5 (`null` for a level never seen).
     pub transmit_share_by_psi: [Option<f64>; PSI_LEVELS],

@@ -274,7 +274,7 @@ fn feedback(
     let memories: PerStation<&reward::LastDetected> =
         vehicles.iter().map(|v| &v.last_detected).collect();
     let rewards = reward::rewards(cfg, aired, &memories);
-    (decided.iter().zip(&aired.record.stations).zip(rewards))
+    (decided.iter().zip(aired.record.stations()).zip(rewards))
         .filter_map(|((d, s), reward)| {
             d.action.map(|action| Feedback {
                 vehicle: s.id,

@@ -14,8 +14,8 @@ pub(super) struct Inbox {
     /// BSMs delivered to it (filled only if its protocol reads them).
     pub(super) bsms: Vec<Bsm>,
     /// The CPMs delivered to it (likewise), in the order received: their senders, as last tick's
-    /// stations (a CPM is kilobytes and hundreds arrive, so the OBU is handed references to the
-    /// CPMs its senders keep until the next tick, not copies).
+    /// stations (a CPM is kilobytes and hundreds arrive, so the OBU is handed references into
+    /// last tick's decisions, which the simulator keeps for one tick, not copies).
     pub(super) cpms: Vec<StationIndex>,
     /// Bits it received from other stations (for ψ).
     pub(super) received_bits: u64,
@@ -36,7 +36,7 @@ pub(super) fn deliver(
     aired: Aired<'_>,
 ) {
     let record = aired.record;
-    let t = record.tick;
+    let t = record.tick();
     for (i, r) in receivers.indexed_mut() {
         r.inbox.bsms.clear();
         r.inbox.cpms.clear();

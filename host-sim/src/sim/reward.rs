@@ -91,8 +91,8 @@ pub fn note_detections(
     record: &TickRecord,
     last: &mut PerStation<&mut LastDetected>,
 ) {
-    let t = record.tick;
-    for (v, memory) in record.stations.iter().zip(last.iter_mut()) {
+    let t = record.tick();
+    for (v, memory) in record.stations().iter().zip(last.iter_mut()) {
         memory.retain(|_, &mut tau| t.saturating_sub(tau) <= cfg.window_ticks);
         for &id in &v.detected {
             memory.insert(id, t);
@@ -108,7 +108,7 @@ pub(super) fn rewards(
     last: &PerStation<&LastDetected>,
 ) -> PerStation<f32> {
     let record = aired.record;
-    let t = record.tick;
+    let t = record.tick();
     // Θ_t,ω: CPMs of the tick reporting each road user.
     let mut theta: IdMap<u32, u32> = IdMap::default();
     for (_, cpm) in record.cpms() {
@@ -116,7 +116,7 @@ pub(super) fn rewards(
             *theta.entry(a).or_insert(0) += 1;
         }
     }
-    let per_tx: Vec<(StationIndex, f32)> = (0..record.messages.len())
+    let per_tx: Vec<(StationIndex, f32)> = (0..record.messages().len())
         .into_par_iter()
         .filter_map(|k| {
             let (message, receptions) = aired.message(k)?;
@@ -128,7 +128,7 @@ pub(super) fn rewards(
                 if !d.delivered() || beta == alpha {
                     continue;
                 }
-                let (Some(receiver), Some(memory)) = (record.stations.get(beta), last.get(beta))
+                let (Some(receiver), Some(memory)) = (record.stations().get(beta), last.get(beta))
                 else {
                     continue;
                 };
@@ -156,7 +156,7 @@ pub(super) fn rewards(
             Some((alpha, (sum * f64::from(cfg.scale)) as f32))
         })
         .collect();
-    let mut out = record.stations.map(|_| 0.0f32);
+    let mut out = record.stations().map(|_| 0.0f32);
     for (alpha, r) in per_tx {
         if let Some(slot) = out.get_mut(alpha) {
             *slot += r;

@@ -109,15 +109,13 @@ fn reward_tick(tick: u32) -> (TickRecord, TickOutcome) {
         kind,
         bits: 8,
     };
-    let record = TickRecord {
-        tick,
-        stations: stations.into_iter().collect(),
-        messages: vec![
-            message(0, MessageKind::Cpm),
-            message(1, MessageKind::Bsm),
-            message(2, MessageKind::Cpm),
-        ],
-    };
+    let messages = vec![
+        message(0, MessageKind::Cpm),
+        message(1, MessageKind::Bsm),
+        message(2, MessageKind::Cpm),
+    ];
+    let record = TickRecord::with_messages(tick, stations.into_iter().collect(), messages)
+        .expect("every message is from a station");
     let d = |station, delivered| Delivery::new(StationIndex::new(station), 10.0, delivered);
     let outcome = TickOutcome {
         deliveries: vec![
@@ -196,4 +194,20 @@ fn phi_is_one_over_the_ticks_since_the_receiver_last_saw_the_object() {
     let r = reward::rewards(&cfg, aired, &refs).into_vec();
     // 12's CPM: at 10, λ 1 − φ 1/4 = 0.75; at 11, λ 1 (11 never saw 101) = 1.
     assert!((r[2] - 1.75).abs() < 1e-6, "{r:?}");
+}
+
+#[test]
+fn a_hand_built_record_refuses_a_message_from_no_station() {
+    let (record, _) = reward_tick(0);
+    let stations = record.stations().clone();
+    let stray = Message {
+        from: StationIndex::new(3),
+        kind: MessageKind::Bsm,
+        bits: 8,
+    };
+    let err = TickRecord::with_messages(0, stations, vec![stray]).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "message 0 is from station #3, but the tick has 3 stations"
+    );
 }
