@@ -7,26 +7,16 @@
 
 use std::sync::{Arc, Mutex};
 
-use civs_firmware::messages::{Cpm, ObjectList, Pose};
+use civs_firmware::messages::{Cpm, ObjectList};
 use civs_sim::config::RunConfig;
 use civs_sim::protocols::{ObuView, Protocol};
 use civs_sim::sim::{ProtocolFactory, Simulation};
 use civs_sim::world::{Agent, AgentKind, Map, TrafficError, TrafficSource};
 
+mod common;
+
 fn car(id: u32, x: f32) -> Agent {
-    Agent {
-        id,
-        kind: AgentKind::ConnectedCar,
-        pose: Pose {
-            x,
-            y: 0.0,
-            heading: 0.0,
-        },
-        speed: 0.0,
-        acceleration: 0.0,
-        length: 4.54,
-        width: 1.76,
-    }
+    common::agent(id, AgentKind::ConnectedCar, x)
 }
 
 /// Ticks 0–2: cars 1, 2, 3. From tick 3: car 3 has left and car 4 comes first in the list.

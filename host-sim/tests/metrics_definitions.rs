@@ -7,27 +7,13 @@
 //! ```
 //! Within 75 m: of A → B (50), C (70); of B → A (50), C (20), D (50); of E → nobody.
 
-use civs_firmware::messages::Pose;
 use civs_sim::channel::{Delivery, MessageKind, StationIndex, TickOutcome};
 use civs_sim::metrics::{Metrics, MetricsConfig, TickInput, TickRow};
 use civs_sim::tick::{Aired, Message, SentCpm, StationTick, TickRecord};
 use civs_sim::world::{Agent, AgentKind};
 
-fn agent(id: u32, kind: AgentKind, x: f32) -> Agent {
-    Agent {
-        id,
-        kind,
-        pose: Pose {
-            x,
-            y: 0.0,
-            heading: 0.0,
-        },
-        speed: 0.0,
-        acceleration: 0.0,
-        length: 4.54,
-        width: 1.76,
-    }
-}
+mod common;
+use common::agent;
 
 fn world() -> Vec<Agent> {
     vec![

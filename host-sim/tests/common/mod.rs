@@ -14,6 +14,23 @@ pub fn open_map() -> Map {
     }
 }
 
+/// A standing road user of `kind` at (`x`, 0), heading east, car-sized (4.54 m × 1.76 m).
+pub fn agent(id: u32, kind: AgentKind, x: f32) -> Agent {
+    Agent {
+        id,
+        kind,
+        pose: Pose {
+            x,
+            y: 0.0,
+            heading: 0.0,
+        },
+        speed: 0.0,
+        acceleration: 0.0,
+        length: 4.54,
+        width: 1.76,
+    }
+}
+
 /// `connected` cars in two lanes (y = ±2 m), 15 m apart, driving east at 10 m/s, plus a
 /// pedestrian standing beside the road every 40 m. The car with id `leaver` leaves after
 /// `leave_after` ticks.
