@@ -9,7 +9,7 @@
 //! station's vehicle, decision, reward and inbox cannot be confused with a position in some other
 //! list.
 
-use std::ops::{Index, IndexMut};
+use std::ops::Index;
 
 pub use crate::channel::StationIndex;
 use crate::channel::{Delivery, MessageKind, Station, TickOutcome, Transmission};
@@ -130,12 +130,6 @@ impl<T> Index<StationIndex> for PerStation<T> {
     type Output = T;
     fn index(&self, i: StationIndex) -> &T {
         &self.0[i.get()]
-    }
-}
-
-impl<T> IndexMut<StationIndex> for PerStation<T> {
-    fn index_mut(&mut self, i: StationIndex) -> &mut T {
-        &mut self.0[i.get()]
     }
 }
 
