@@ -130,3 +130,63 @@ fn kernels_agree_with_weights_and_activations_at_their_bounds() {
     states.extend(random_states(&mut rng, 4));
     assert_kernels_agree(&plan, &states);
 }
+
+/// Window rows as the simulator builds them (one category per cell, one load level per tick),
+/// on conv1 weights at their bounds: the row-by-row conv1 of the host's scatter pass
+/// (`firmware/src/qnet/conv1_rows.rs`) sums Empty's weights per row and the other categories'
+/// differences from them in 16-bit lanes, and the load plane's row sums per distinct level.
+/// Here Empty's weights are −128 and every other category's 127 (differences of 255), the load
+/// plane's ±128/127, the input zero point −128; the states put every cell in a category other
+/// than Empty, all in one category, all Empty, the four load levels and a fifth value (a row
+/// the per-tap path takes), and rows that break the structure (a cell with no category, a cell
+/// with two).
+#[test]
+fn kernels_agree_on_window_rows_with_conv1_weights_at_their_bounds() {
+    use civs_firmware::config::CATEGORIES;
+    use civs_firmware::qnet::arch::CONV1;
+    let mut blob = civs_model::random_blob(81, 16, false).unwrap();
+    let input_zero = format::OFF_ACTIVATIONS + 4;
+    blob[input_zero..input_zero + 4].copy_from_slice(&(-128i32).to_le_bytes());
+    let spans = &format::INT8[0];
+    let taps = CONV1.taps();
+    let per_plane = CONV1.kernel_h * CONV1.kernel_w;
+    for (i, w) in blob[spans.weights.offset..spans.weights.end()]
+        .iter_mut()
+        .enumerate()
+    {
+        let (o, plane) = (i / taps, (i % taps) / per_plane);
+        *w = match plane {
+            0 => 0x80,
+            CATEGORIES if o % 2 == 0 => 0x80,
+            _ => 127,
+        };
+    }
+    seal_crc(&mut blob);
+    let plan = Plan::from_blob(&blob).unwrap();
+
+    let window = |category: &dyn Fn(usize, usize) -> usize, load: &dyn Fn(usize) -> f32| {
+        let mut state = [0.0f32; INPUT_LEN];
+        for tick in 0..WINDOW {
+            for cell in 0..CELLS {
+                state[input_index(category(tick, cell), tick, cell)] = 1.0;
+                state[input_index(CATEGORIES, tick, cell)] = load(tick);
+            }
+        }
+        state
+    };
+    let levels = |tick: usize| [0.25, 0.5, 0.75, 1.0][tick % 4];
+    let mut states = vec![
+        window(&|t, c| 1 + (t + c) % 12, &|_| 1.0),
+        window(&|_, _| 12, &|_| 1.0),
+        window(&|_, _| 0, &|_| 1.0),
+        window(&|t, c| (t * 7 + c) % 13, &levels),
+        window(&|t, c| 1 + (t * 3 + c) % 12, &|t| {
+            [0.25, 0.5, 0.75, 1.0, 0.6][t % 5]
+        }),
+    ];
+    let mut broken = window(&|t, c| (t + c) % 13, &levels);
+    broken[input_index((3 + 4) % 13, 3, 4)] = 0.0; // tick 3, cell 4: no category
+    broken[input_index(12, 6, 2)] = 1.0; // tick 6, cell 2: a second one
+    states.push(broken);
+    assert_kernels_agree(&plan, &states);
+}

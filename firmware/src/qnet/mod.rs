@@ -16,6 +16,7 @@
 //! read has been checked to have its exact length.
 
 pub mod arch;
+mod conv1_rows;
 mod error;
 mod float;
 pub mod format;
@@ -105,9 +106,9 @@ pub struct Arena {
 
 /// Size of an [`Arena`] in bytes: on 32-bit Arm 27 000 (int8 2100 + 1120, i16 patch 1792; for
 /// [`Int8Kernel::PackedPairs`] the packed patches of four positions 7168 and the zero-padded
-/// input 4704; f32 4480 + 2048, f32 patch 3584; padding); elsewhere 338 048, with the 311 048
+/// input 4704; f32 4480 + 2048, f32 patch 3584; padding); elsewhere 398 464, with the 371 464
 /// bytes of [`Int8Kernel::Wide`]'s prepared weights (every requantised layer transposed, and
-/// its requantisation parameters) and the number of the plan they came from.
+/// its requantisation parameters, and conv1's row sums) and the number of the plan they came from.
 pub const ARENA_BYTES: usize = core::mem::size_of::<Arena>();
 
 const _: () = assert!(
@@ -115,7 +116,7 @@ const _: () = assert!(
         == if cfg!(target_arch = "arm") {
             27_000
         } else {
-            338_048
+            398_464
         }
 );
 

@@ -27,6 +27,7 @@
 //! runs [`super::Int8Kernel::PackedPairs`].
 
 use super::arch::{LayerShape, ACTIONS, CONV1, CONV2, CONV3, FC1, FC2};
+use super::conv1_rows::Conv1Rows;
 use super::int8::{le_i32, Int8Layer};
 use super::requant::quantize_input;
 use super::{Plan, QValuesI8, TensorQuant};
@@ -42,8 +43,8 @@ struct Tap {
     p: i16,
 }
 
-/// Output channels listed together: a group whose outputs are all the zero point is skipped
-/// after one vectorised test.
+/// Output channels listed together: a group's nonzero outputs are found as the bits of one mask
+/// (at most 32).
 const GROUP: usize = 16;
 
 /// Inputs of one value summed in i16 lanes before they are flushed: each input adds at most one
@@ -225,20 +226,24 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
                 *v = ((u64::from(a) * u64::from(m) + half) >> n).min(top) as u16;
             }
             for (g, group) in values.chunks(GROUP).enumerate() {
-                if group.iter().fold(0, |any, &v| any | v) == 0 {
-                    continue;
-                }
-                for (k, &v) in group.iter().enumerate() {
-                    let tap = Tap {
+                // The group's nonzero outputs as bits, listed lowest first.
+                let mut mask = group
+                    .iter()
+                    .enumerate()
+                    .fold(0u32, |m, (k, &v)| m | (u32::from(v != 0) << k));
+                while mask != 0 {
+                    let k = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let (Some(&v), Some(slot)) = (group.get(k), next.get_mut(count)) else {
+                        continue;
+                    };
+                    *slot = Tap {
                         c: (g * GROUP + k) as u16,
                         y,
                         x,
                         p: v as i16,
                     };
-                    if let Some(slot) = next.get_mut(count) {
-                        *slot = tap;
-                    }
-                    count += usize::from(v != 0);
+                    count += 1;
                 }
             }
         }
@@ -268,6 +273,8 @@ pub(crate) struct Prepared {
     conv2: Scatter<{ CONV2.taps() }, { CONV2.out_channels }, { CONV2.out_h * CONV2.out_w }>,
     conv3: Scatter<{ CONV3.taps() }, { CONV3.out_channels }, { CONV3.out_h * CONV3.out_w }>,
     fc1: Scatter<{ FC1.taps() }, { FC1.out_channels }, 1>,
+    /// conv1 again, prepared for the state tensor's rows.
+    rows1: Conv1Rows,
 }
 
 impl Prepared {
@@ -278,6 +285,7 @@ impl Prepared {
             conv2: Scatter::new(),
             conv3: Scatter::new(),
             fc1: Scatter::new(),
+            rows1: Conv1Rows::new(),
         }
     }
 
@@ -285,6 +293,7 @@ impl Prepared {
     pub(crate) fn fill(&mut self, plan: &Plan<'_>) {
         let [l1, l2, l3, l4, _] = &plan.int8;
         self.conv1.fill(l1);
+        self.rows1.fill(l1.weights);
         self.conv2.fill(l2);
         self.conv3.fill(l3);
         self.fc1.fill(l4);
@@ -296,16 +305,22 @@ impl Prepared {
         let [a0, a1, a2, a3, a4] = plan.header.activations;
         let z = |a: TensorQuant| a.zero_point;
 
-        let mut taps = [Tap::default(); INPUT_LEN];
-        let n = input_taps(input, a0, &mut taps);
         let mut acc1 = [[0; CONV1.out_channels]; CONV1.out_h * CONV1.out_w];
-        let mut sums1 = [[0; CONV1.out_channels]; CONV1.out_h * CONV1.out_w];
-        self.conv1.accumulate_by_value(
-            &CONV1,
-            taps.get(..n).unwrap_or_default(),
-            &mut acc1,
-            &mut sums1,
-        );
+        if self
+            .rows1
+            .accumulate(input, a0, &self.conv1.rows, &mut acc1)
+            .is_none()
+        {
+            let mut taps = [Tap::default(); INPUT_LEN];
+            let n = input_taps(input, a0, &mut taps);
+            let mut sums1 = [[0; CONV1.out_channels]; CONV1.out_h * CONV1.out_w];
+            self.conv1.accumulate_by_value(
+                &CONV1,
+                taps.get(..n).unwrap_or_default(),
+                &mut acc1,
+                &mut sums1,
+            );
+        }
         let mut taps1 = [Tap::default(); CONV1.output_len()];
         let n = self.conv1.requantize(&CONV1, &acc1, z(a1), &mut taps1);
 
@@ -436,7 +451,13 @@ fn input_taps(input: &[f32; INPUT_LEN], quant: TensorQuant, taps: &mut [Tap]) ->
 
 /// The output positions `lo..hi` along one axis whose kernel covers input index `i`: tap
 /// `k = i + pad − o·stride` must lie in `0..kernel`.
-fn covering(i: usize, pad: usize, stride: usize, kernel: usize, out: usize) -> (usize, usize) {
+pub(super) fn covering(
+    i: usize,
+    pad: usize,
+    stride: usize,
+    kernel: usize,
+    out: usize,
+) -> (usize, usize) {
     let reach = i + pad;
     let lo = (reach + 1).saturating_sub(kernel).div_ceil(stride);
     let hi = (reach / stride + 1).min(out);
