@@ -106,7 +106,7 @@ pub struct Arena {
 
 /// Size of an [`Arena`] in bytes: on 32-bit Arm 27 000 (int8 2100 + 1120, i16 patch 1792; for
 /// [`Int8Kernel::PackedPairs`] the packed patches of four positions 7168 and the zero-padded
-/// input 4704; f32 4480 + 2048, f32 patch 3584; padding); elsewhere 398 464, with the 371 464
+/// input 4704; f32 4480 + 2048, f32 patch 3584; padding); elsewhere 401 152, with the 374 152
 /// bytes of [`Int8Kernel::Wide`]'s prepared weights (every requantised layer transposed, and
 /// its requantisation parameters, and conv1's row sums) and the number of the plan they came from.
 pub const ARENA_BYTES: usize = core::mem::size_of::<Arena>();
@@ -116,7 +116,7 @@ const _: () = assert!(
         == if cfg!(target_arch = "arm") {
             27_000
         } else {
-            398_464
+            401_152
         }
 );
 

@@ -43,8 +43,8 @@ struct Tap {
     p: i16,
 }
 
-/// Output channels listed together: a group's nonzero outputs are found as the bits of one mask
-/// (at most 32).
+/// Output channels tested together: a group's outputs above the zero point are found as the
+/// bits of one mask (at most 32).
 const GROUP: usize = 16;
 
 /// Inputs of one value summed in i16 lanes before they are flushed: each input adds at most one
@@ -66,6 +66,9 @@ struct Scatter<const TAPS: usize, const OUT: usize, const POS: usize> {
     shift: [u64; OUT],
     /// `2^(shift − 1)` (0 for a shift of 0): the rounding term.
     half: [u64; OUT],
+    /// The smallest `a = bias + acc` that requantises above the zero point (at least 1;
+    /// `i32::MAX` if none does): a filter, every output it passes is requantised exactly.
+    first: [i32; OUT],
 }
 
 impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, POS> {
@@ -76,6 +79,7 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
             multiplier: [0; OUT],
             shift: [0; OUT],
             half: [0; OUT],
+            first: [i32::MAX; OUT],
         }
     }
 
@@ -94,14 +98,21 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
                 self.multiplier.get_mut(o),
                 self.shift.get_mut(o),
                 self.half.get_mut(o),
+                self.first.get_mut(o),
             );
-            if let (Some(b), Some(m), Some(s), Some(h)) = slots {
+            if let (Some(b), Some(m), Some(s), Some(h), Some(f)) = slots {
                 // The loader keeps shifts in 0..=62 (`requant()` clamps them there).
                 let n = u64::from(rq.shift.min(62));
                 *b = rq.bias;
                 *m = rq.multiplier.max(0) as u32;
                 *s = n;
                 *h = (1u64 << n) >> 1;
+                // (a·m + h) >> n ≥ 1 ⇔ a·m ≥ 2^n − h ⇔ a ≥ ⌈(2^n − h) / m⌉.
+                let need = (1u64 << n) - *h;
+                *f = match u64::from(*m) {
+                    0 => i32::MAX,
+                    m => need.div_ceil(m).clamp(1, i32::MAX as u64) as i32,
+                };
             }
         }
     }
@@ -199,9 +210,10 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
     ///
     /// With `a = bias + acc` and `m > 0`: for `a ≤ 0` the rescaled value is ≤ 0 and ReLU gives
     /// the zero point; for `a > 0` it is `(a·m + 2^(n−1)) >> n` (an exact u64, below 2^62),
-    /// clamped to `127 − zero_out`. Taking `max(a, 0)` computes both without a branch, so one
-    /// position's channels are requantised in a loop the compiler vectorises (`vpmuludq`,
-    /// `vpsrlvq`); listing them then skips each group of [`GROUP`] zeros after one test.
+    /// clamped to `127 − zero_out`. Most outputs are the zero point (about 87 % in recorded
+    /// states), so one vectorised comparison per output with the smallest `a` that is not
+    /// ([`Scatter::first`]) gives each group of [`GROUP`] channels a mask, and only the outputs
+    /// it passes are rescaled (and listed unless they still give the zero point).
     #[inline(always)]
     fn requantize(
         &self,
@@ -213,37 +225,44 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
         // The loader keeps zero points in −128..=127.
         let top = (127 - zero_out.clamp(-128, 127)) as u64;
         let mut count = 0;
-        let mut values = [0u16; OUT];
         for (pos, sums) in acc.iter().enumerate() {
             let (y, x) = ((pos / shape.out_w) as u8, (pos % shape.out_w) as u8);
-            let lanes = values
-                .iter_mut()
-                .zip(sums)
-                .zip(self.bias.iter().zip(&self.multiplier))
-                .zip(self.shift.iter().zip(&self.half));
-            for (((v, &a), (&b, &m)), (&n, &half)) in lanes {
-                let a = a.wrapping_add(b).max(0) as u32;
-                *v = ((u64::from(a) * u64::from(m) + half) >> n).min(top) as u16;
-            }
-            for (g, group) in values.chunks(GROUP).enumerate() {
-                // The group's nonzero outputs as bits, listed lowest first.
-                let mut mask = group
-                    .iter()
-                    .enumerate()
-                    .fold(0u32, |m, (k, &v)| m | (u32::from(v != 0) << k));
+            let groups = sums
+                .chunks(GROUP)
+                .zip(self.bias.chunks(GROUP).zip(self.first.chunks(GROUP)));
+            for (g, (group, (bias, first))) in groups.enumerate() {
+                let lanes = group.iter().zip(bias).zip(first).enumerate();
+                let mut mask = lanes.fold(0u32, |mask, (k, ((&a, &b), &f))| {
+                    mask | (u32::from(a.wrapping_add(b) >= f) << k)
+                });
                 while mask != 0 {
                     let k = mask.trailing_zeros() as usize;
                     mask &= mask - 1;
-                    let (Some(&v), Some(slot)) = (group.get(k), next.get_mut(count)) else {
+                    let o = g * GROUP + k;
+                    let params = (
+                        sums.get(o),
+                        self.bias.get(o),
+                        self.multiplier.get(o),
+                        self.shift.get(o),
+                        self.half.get(o),
+                    );
+                    let (Some(&a), Some(&b), Some(&m), Some(&n), Some(&half)) = params else {
                         continue;
                     };
-                    *slot = Tap {
-                        c: (g * GROUP + k) as u16,
-                        y,
-                        x,
-                        p: v as i16,
-                    };
-                    count += 1;
+                    let a = a.wrapping_add(b).max(0) as u32;
+                    let v = ((u64::from(a) * u64::from(m) + half) >> n).min(top);
+                    if v == 0 {
+                        continue;
+                    }
+                    if let Some(slot) = next.get_mut(count) {
+                        *slot = Tap {
+                            c: o as u16,
+                            y,
+                            x,
+                            p: v as i16,
+                        };
+                        count += 1;
+                    }
                 }
             }
         }
