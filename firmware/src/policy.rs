@@ -63,10 +63,74 @@ pub struct TickOutcome {
     pub cpm: Option<Cpm>,
 }
 
-/// The OBU's decision maker: configuration, state window, Q-network plan and its scratch arena.
-pub struct Decision<'a> {
+/// Stages 1–3 of every decision maker: the projection, ψ and the state window.
+struct Stages {
     config: ObuConfig,
     window: StateWindow,
+}
+
+impl Stages {
+    fn new(config: ObuConfig) -> Self {
+        Stages {
+            config,
+            window: StateWindow::new(),
+        }
+    }
+
+    fn project(&self, inputs: &TickInputs<'_>) -> [Category; CELLS] {
+        let i = inputs;
+        projection::project(&self.config, &i.ego, i.detections, i.bsms, i.cpms)
+    }
+
+    fn estimate_load(&self, inputs: &TickInputs<'_>) -> NetworkLoad {
+        congestion::estimate(&self.config, inputs.ego.station, inputs.bsms, inputs.cpms)
+    }
+
+    /// Stages 1–3 of a tick: the row pushed into the window, and what went into it.
+    fn observe(&mut self, inputs: &TickInputs<'_>) -> Observed {
+        let cells = self.project(inputs);
+        let psi = self.estimate_load(inputs);
+        let continuity = self.window.push(inputs.tick, Row { cells, psi });
+        Observed {
+            cells,
+            psi,
+            continuity,
+        }
+    }
+}
+
+/// Stages 1–3's results.
+struct Observed {
+    cells: [Category; CELLS],
+    psi: NetworkLoad,
+    continuity: Continuity,
+}
+
+impl Observed {
+    /// The tick's outcome for the Q-values `q`: [`decide`], then [`cpm_of`].
+    fn outcome(
+        self,
+        inputs: &TickInputs<'_>,
+        q: QValuesI8,
+        q_f32: Option<[f32; 2]>,
+    ) -> TickOutcome {
+        let action = decide(&q);
+        TickOutcome {
+            tick: inputs.tick,
+            action,
+            q,
+            q_f32,
+            cells: self.cells,
+            psi: self.psi,
+            continuity: self.continuity,
+            cpm: cpm_of(action, inputs),
+        }
+    }
+}
+
+/// The OBU's decision maker: configuration, state window, Q-network plan and its scratch arena.
+pub struct Decision<'a> {
+    stages: Stages,
     plan: Plan<'a>,
     arena: Arena,
     input: [f32; INPUT_LEN],
@@ -77,8 +141,7 @@ impl<'a> Decision<'a> {
     /// A decision maker with an empty window; the f32 check is off.
     pub fn new(config: ObuConfig, plan: Plan<'a>) -> Self {
         Decision {
-            config,
-            window: StateWindow::new(),
+            stages: Stages::new(config),
             plan,
             arena: Arena::new(),
             input: [0.0; INPUT_LEN],
@@ -98,12 +161,12 @@ impl<'a> Decision<'a> {
 
     /// The configuration.
     pub fn config(&self) -> &ObuConfig {
-        &self.config
+        &self.stages.config
     }
 
     /// The state window.
     pub fn window(&self) -> &StateWindow {
-        &self.window
+        &self.stages.window
     }
 
     /// The input tensor written by the last [`Decision::push_window`].
@@ -113,19 +176,18 @@ impl<'a> Decision<'a> {
 
     /// Forget the history (a new scenario).
     pub fn reset(&mut self) {
-        self.window.clear();
+        self.stages.window.clear();
         self.input.fill(0.0);
     }
 
     /// Stage 1: the circular projection of this tick.
     pub fn project(&self, inputs: &TickInputs<'_>) -> [Category; CELLS] {
-        let i = inputs;
-        projection::project(&self.config, &i.ego, i.detections, i.bsms, i.cpms)
+        self.stages.project(inputs)
     }
 
     /// Stage 2: the network load ψ of this tick.
     pub fn estimate_load(&self, inputs: &TickInputs<'_>) -> NetworkLoad {
-        congestion::estimate(&self.config, inputs.ego.station, inputs.bsms, inputs.cpms)
+        self.stages.estimate_load(inputs)
     }
 
     /// Stage 3: push the tick's row into the window and rewrite the input tensor.
@@ -135,8 +197,8 @@ impl<'a> Decision<'a> {
         cells: [Category; CELLS],
         psi: NetworkLoad,
     ) -> Continuity {
-        let continuity = self.window.push(tick, Row { cells, psi });
-        self.window.write_input(&mut self.input);
+        let continuity = self.stages.window.push(tick, Row { cells, psi });
+        self.stages.window.write_input(&mut self.input);
         continuity
     }
 
@@ -149,7 +211,7 @@ impl<'a> Decision<'a> {
     /// when `packed` was prepared from this decision's plan; otherwise [`Decision::forward_i8`].
     pub fn forward_i8_packed(&mut self, packed: &PackedPlan<'_>) -> QValuesI8 {
         if packed.plan().same_weights(&self.plan) {
-            packed.forward_i8(&self.input)
+            packed.forward_window(&self.stages.window)
         } else {
             self.forward_i8()
         }
@@ -175,26 +237,43 @@ impl<'a> Decision<'a> {
     }
 
     fn tick_on(&mut self, inputs: &TickInputs<'_>, packed: Option<&PackedPlan<'_>>) -> TickOutcome {
-        let cells = self.project(inputs);
-        let psi = self.estimate_load(inputs);
-        let continuity = self.push_window(inputs.tick, cells, psi);
+        let observed = self.stages.observe(inputs);
+        self.stages.window.write_input(&mut self.input);
         let q = match packed {
             Some(packed) => self.forward_i8_packed(packed),
             None => self.forward_i8(),
         };
         let q_f32 = self.forward_f32();
-        let action = decide(&q);
-        let cpm = cpm_of(action, inputs);
-        TickOutcome {
-            tick: inputs.tick,
-            action,
-            q,
-            q_f32,
-            cells,
-            psi,
-            continuity,
-            cpm,
+        observed.outcome(inputs, q, q_f32)
+    }
+}
+
+/// A decision maker for a host that runs many of them on one shared [`PackedPlan`] (the
+/// simulator's drl vehicles): the configuration and the state window only — no plan, arena or
+/// input tensor (a [`Decision`] holds a 400 kB host arena). Its outcome is the one a
+/// [`Decision`] on the packed plan's weights gives, tick for tick; there is no f32 check.
+pub struct SharedDecision {
+    stages: Stages,
+}
+
+impl SharedDecision {
+    /// A decision maker with an empty window.
+    pub fn new(config: ObuConfig) -> Self {
+        SharedDecision {
+            stages: Stages::new(config),
         }
+    }
+
+    /// The state window.
+    pub fn window(&self) -> &StateWindow {
+        &self.stages.window
+    }
+
+    /// One 100 ms tick on `packed`'s weights: [`Decision::tick_packed`]'s outcome.
+    pub fn tick(&mut self, inputs: &TickInputs<'_>, packed: &PackedPlan<'_>) -> TickOutcome {
+        let observed = self.stages.observe(inputs);
+        let q = packed.forward_window(&self.stages.window);
+        observed.outcome(inputs, q, None)
     }
 }
 

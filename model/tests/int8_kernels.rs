@@ -47,6 +47,38 @@ fn kernels_agree_on_the_shipped_model_and_its_recorded_states() {
     assert_kernels_agree(&plan, &states);
 }
 
+/// `PackedPlan::forward_window` (what the simulator's drl vehicles run) reads the window's rows
+/// instead of the tensor: the reference kernels' bits on the tensor the window writes, for the
+/// recorded windows (some with missing rows) and for windows with every tick missing but one.
+#[test]
+fn the_window_path_gives_the_reference_bits() {
+    let artifacts = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("artifacts");
+    let blob = std::fs::read(artifacts.join("model.blob")).expect("model.blob");
+    let bytes = std::fs::read(artifacts.join("calibration.states")).expect("calibration.states");
+    let mut windows: Vec<civs_firmware::window::CompactState> = Vec::new();
+    for compact in civs_model::state::compact_states(&bytes).expect("whole states") {
+        windows.push(compact);
+        // Only the newest tick kept: nine missing rows.
+        let mut newest = [0u8; civs_firmware::window::COMPACT_LEN];
+        let row = civs_firmware::window::COMPACT_ROW;
+        newest[(WINDOW - 1) * row..].copy_from_slice(&compact[(WINDOW - 1) * row..]);
+        windows.push(newest);
+    }
+    let random = civs_model::random_blob(61, 32, false).unwrap();
+    for blob in [&blob[..], &random[..]] {
+        let plan = Plan::from_blob(blob).unwrap();
+        let packed = Box::new(PackedPlan::new(plan));
+        let mut arena = Box::new(Arena::new());
+        for (i, compact) in windows.iter().enumerate() {
+            let window = civs_firmware::window::StateWindow::from_compact(compact).expect("valid");
+            let mut input = [0.0; INPUT_LEN];
+            window.write_input(&mut input);
+            let reference = plan.forward_i8_with(Int8Kernel::Reference, &input, &mut arena);
+            assert_eq!(packed.forward_window(&window), reference, "window {i}");
+        }
+    }
+}
+
 /// A state as the simulator builds them: most cells Empty (plane 0), a few of `categories`
 /// other planes, the first `missing` ticks all zero, one load level.
 fn sparse_state(rng: &mut ChaCha8Rng, categories: usize, missing: usize) -> [f32; INPUT_LEN] {

@@ -6,7 +6,9 @@
 use civs_firmware::config::ObuConfig;
 use civs_firmware::messages::{Bsm, Cpm, Cpms, ObjectClass, ObjectList, PerceivedObject, Pose};
 use civs_firmware::obu::{Inbox, InboxEvent};
-use civs_firmware::policy::{assemble_cpm, decide, Action, Decision, TickInputs, TickOutcome};
+use civs_firmware::policy::{
+    assemble_cpm, decide, Action, Decision, SharedDecision, TickInputs, TickOutcome,
+};
 use civs_firmware::window::Continuity;
 use civs_firmware::wire::{self, WireMessage};
 
@@ -92,6 +94,27 @@ fn inputs(s: &Scene, tick: u32) -> TickInputs<'_> {
         bsms: &s.bsms,
         cpms: Cpms::Slice(&s.cpms),
     }
+}
+
+/// The simulator's drl vehicles run `SharedDecision` on one `PackedPlan` (its forward pass read
+/// from the window's rows, not the tensor): the same outcomes as a `Decision` on the same blob,
+/// tick for tick, across a gap and a reset.
+#[test]
+fn a_shared_decision_on_a_packed_plan_decides_as_a_decision() {
+    let blob = blob(false);
+    let mut own = Decision::from_blob(ObuConfig::PAPER, &blob).expect("valid blob");
+    let packed = Box::new(civs_firmware::qnet::PackedPlan::new(
+        civs_firmware::qnet::Plan::from_blob(&blob).expect("valid blob"),
+    ));
+    let mut shared = SharedDecision::new(ObuConfig::PAPER);
+    for tick in [0u32, 1, 2, 3, 6, 7, 8, 9, 10, 11, 12, 13, 2, 3, 4] {
+        let s = scene(tick);
+        let i = inputs(&s, tick);
+        let expected = own.tick(&i);
+        let outcome = shared.tick(&i, &packed);
+        assert_eq!(outcome, expected, "tick {tick}");
+    }
+    assert_eq!(shared.window(), own.window());
 }
 
 #[test]

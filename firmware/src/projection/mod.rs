@@ -40,7 +40,7 @@ mod sector;
 
 pub use category::{Category, CellState, Local};
 
-use crate::config::{ObuConfig, CELLS, RINGS, SLICES};
+use crate::config::{ObuConfig, CELLS, MAX_OBJECTS, RINGS, SLICES};
 use crate::messages::{Bsm, Cpm, PerceivedObject};
 
 use occlusion::{covered_width, shadows_of};
@@ -81,16 +81,22 @@ pub fn project_states<'c>(
             s.bsm = true;
             s.cpm = true;
         });
+        // Most reported objects lie beyond the rings: first, without a branch, each object's
+        // ego-frame point and whether it can be in a cell (within the outer ring and not the
+        // ego reported back to itself, which is no object of its surroundings); then the cells
+        // of those only. The same arithmetic as `cell_of` alone, so the same cells.
         let sender = c.pose.frame();
-        for o in &c.objects {
+        let r = config.self_report_radius_m;
+        let mut points = [(0.0f32, 0.0f32, false); MAX_OBJECTS];
+        for (point, o) in points.iter_mut().zip(&c.objects) {
             let (x, y) = sender.to_world(o.ahead, o.left);
-            // The ego reported back to itself is no object of its surroundings.
             let (dx, dy) = (x - ego.pose.x, y - ego.pose.y);
-            let r = config.self_report_radius_m;
-            if dx * dx + dy * dy <= r * r {
-                continue;
-            }
-            mark(ego_cell_of_world(x, y), &|s| s.cpm_object = true);
+            let (ahead, left) = ego_frame.to_local(x, y);
+            let inside = sector.within_rings(ahead * ahead + left * left);
+            *point = (ahead, left, inside & !(dx * dx + dy * dy <= r * r));
+        }
+        for &(ahead, left, _) in points.iter().filter(|p| p.2) {
+            mark(sector.cell_of(ahead, left), &|s| s.cpm_object = true);
         }
     }
 

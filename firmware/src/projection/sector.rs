@@ -75,6 +75,13 @@ impl Sector {
         })
     }
 
+    /// Whether a point at squared range `r2` lies in some ring: `ring_of(r2).is_some()`, as one
+    /// comparison with the outer ring's (the bands grow outwards).
+    pub(crate) fn within_rings(&self, r2: f32) -> bool {
+        let outer = RINGS as f32 * self.ring_width;
+        r2 < outer * outer
+    }
+
     /// The slice holding bearing `b`: slice `j` is `[−half + j·s, −half + (j+1)·s)`, and the
     /// left edge `+half` itself belongs to the last slice.
     fn slice_of(&self, b: f32) -> Option<usize> {
@@ -128,6 +135,27 @@ mod tests {
         assert_eq!(sector().cell_of(24.99, 0.0), Some(2));
         assert_eq!(sector().cell_of(74.99, 0.0), Some(12));
         assert_eq!(sector().cell_of(75.0, 0.0), None);
+    }
+
+    #[test]
+    fn within_rings_is_having_a_ring() {
+        // 25 m rings: 75 m (5,625 m²) is the first range outside.
+        let s = sector();
+        for r2 in [
+            0.0,
+            1.0,
+            624.0,
+            625.0,
+            2_500.0,
+            5_624.99,
+            5_625.0,
+            1.0e9,
+            f32::NAN,
+        ] {
+            assert_eq!(s.within_rings(r2), s.ring_of(r2).is_some(), "r² = {r2}");
+        }
+        assert!(s.within_rings(5_624.99) && !s.within_rings(5_625.0));
+        assert!(!s.within_rings(f32::INFINITY) && !s.within_rings(f32::NAN));
     }
 
     #[test]

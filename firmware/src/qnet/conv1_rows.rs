@@ -24,6 +24,7 @@ use super::arch::CONV1;
 use super::requant::quantize_input;
 use super::TensorQuant;
 use crate::config::{CATEGORIES, CELLS, INPUT_LEN, WINDOW};
+use crate::window::StateWindow;
 
 const OUT: usize = CONV1.out_channels;
 const KH: usize = CONV1.kernel_h;
@@ -66,6 +67,40 @@ struct Sums {
     values: [i16; VALUES],
     distinct: usize,
     general: [[i32; OUT]; POS],
+}
+
+impl Sums {
+    fn new() -> Self {
+        Sums {
+            category: [[0; OUT]; POS],
+            load: [[[0; OUT]; POS]; VALUES],
+            values: [0; VALUES],
+            distinct: 0,
+            general: [[0; OUT]; POS],
+        }
+    }
+
+    /// The accumulators: `one` times the category sums, each load value times its sums, and
+    /// the rows scattered tap by tap.
+    fn finish(&self, one: i16, acc: &mut [[i32; OUT]; POS]) {
+        let one = i32::from(one);
+        for (pos, out) in acc.iter_mut().enumerate() {
+            let (Some(cat), Some(gen)) = (self.category.get(pos), self.general.get(pos)) else {
+                continue;
+            };
+            for ((a, &s), &g) in out.iter_mut().zip(cat).zip(gen) {
+                *a = one * i32::from(s) + g;
+            }
+            for (load, &v) in self.load.iter().zip(&self.values).take(self.distinct) {
+                if let Some(load) = load.get(pos) {
+                    let v = i32::from(v);
+                    for (a, &l) in out.iter_mut().zip(load) {
+                        *a += v * i32::from(l);
+                    }
+                }
+            }
+        }
+    }
 }
 
 impl Conv1Rows {
@@ -127,13 +162,7 @@ impl Conv1Rows {
         if one == 0 {
             return None;
         }
-        let mut sums = Sums {
-            category: [[0; OUT]; POS],
-            load: [[[0; OUT]; POS]; VALUES],
-            values: [0; VALUES],
-            distinct: 0,
-            general: [[0; OUT]; POS],
-        };
+        let mut sums = Sums::new();
         // The centred inputs `[plane][tick][cell]`, read in memory order, and which ticks have
         // any nonzero one.
         let mut centred = [[[0i16; LANES]; WINDOW]; CATEGORIES + 1];
@@ -155,67 +184,63 @@ impl Conv1Rows {
             if !nonzero {
                 continue;
             }
-            match self.structured_row(&p, one, &mut sums, y) {
-                Some(()) => {}
-                None => scatter_row(&p, y, rows, &mut sums.general),
+            let added = structure(&p, one)
+                .and_then(|(category, v)| self.add_row(&category, v, y, &mut sums));
+            if added.is_none() {
+                scatter_row(&p, y, rows, &mut sums.general);
             }
         }
-        let one = i32::from(one);
-        for (pos, out) in acc.iter_mut().enumerate() {
-            let (Some(cat), Some(gen)) = (sums.category.get(pos), sums.general.get(pos)) else {
-                continue;
-            };
-            for ((a, &s), &g) in out.iter_mut().zip(cat).zip(gen) {
-                *a = one * i32::from(s) + g;
-            }
-            for (load, &v) in sums.load.iter().zip(&sums.values).take(sums.distinct) {
-                if let Some(load) = load.get(pos) {
-                    let v = i32::from(v);
-                    for (a, &l) in out.iter_mut().zip(load) {
-                        *a += v * i32::from(l);
-                    }
-                }
-            }
-        }
+        sums.finish(one, acc);
         Some(())
     }
 
-    /// Add row `y` (its centred inputs `p`) to `sums` if it has the structure (see the module
-    /// docs); `None`, adding nothing, if it has not.
-    fn structured_row(
+    /// [`Conv1Rows::accumulate`] for the input tensor `window` writes
+    /// ([`StateWindow::write_input`]), from its rows: each present row has the structure by
+    /// construction (one category per cell, ψ across the row), so nothing is read back from the
+    /// tensor. The same accumulators.
+    pub(crate) fn accumulate_window(
         &self,
-        p: &[Row; CATEGORIES + 1],
-        one: i16,
-        sums: &mut Sums,
-        y: usize,
+        window: &StateWindow,
+        quant: TensorQuant,
+        rows: &[[i8; OUT]],
+        acc: &mut [[i32; OUT]; POS],
     ) -> Option<()> {
-        // Each cell: exactly one category input, equal to `one` (counted over whole rows).
-        let mut count = [0u8; LANES];
-        let mut other = [0u8; LANES];
-        let mut category = [0u8; LANES];
-        for (c, plane) in p.iter().take(CATEGORIES).enumerate() {
-            let c = c as u8;
-            let lanes = count
-                .iter_mut()
-                .zip(other.iter_mut())
-                .zip(category.iter_mut());
-            for (((n, o), k), &v) in lanes.zip(plane) {
-                let set = u8::from(v != 0);
-                *n += set;
-                *o |= set & u8::from(v != one);
-                *k = k.wrapping_add(c * set);
+        let z = quant.zero_point.clamp(-128, 127);
+        let centred =
+            |v: f32| (i32::from(quantize_input(v, quant.scale, quant.zero_point)) - z) as i16;
+        let one = centred(1.0);
+        if one == 0 {
+            return None;
+        }
+        let mut sums = Sums::new();
+        for y in 0..WINDOW {
+            let Some(row) = window.row(y) else { continue };
+            let mut category = [0u8; LANES];
+            for (k, cell) in category.iter_mut().zip(&row.cells) {
+                *k = cell.table_id() - 1;
+            }
+            let v = centred(row.psi.plane_value());
+            if self.add_row(&category, v, y, &mut sums).is_none() {
+                // More load levels than kept apart (ψ has four nonzero ones): tap by tap.
+                let mut p = [[0i16; LANES]; CATEGORIES + 1];
+                for (x, &k) in category.iter().take(CELLS).enumerate() {
+                    if let Some(slot) = p.get_mut(usize::from(k)).and_then(|r| r.get_mut(x)) {
+                        *slot = one;
+                    }
+                    if let Some(slot) = p.get_mut(LOAD).and_then(|r| r.get_mut(x)) {
+                        *slot = v;
+                    }
+                }
+                scatter_row(&p, y, rows, &mut sums.general);
             }
         }
-        let cells = count.iter().zip(&other).take(CELLS);
-        if cells.fold(false, |bad, (&n, &o)| bad | (n != 1) | (o != 0)) {
-            return None;
-        }
-        // The load plane: one value across the row.
-        let load = p.get(LOAD)?;
-        let v = load.first().copied().unwrap_or(0);
-        if load.iter().take(CELLS).any(|&l| l != v) {
-            return None;
-        }
+        sums.finish(one, acc);
+        Some(())
+    }
+
+    /// Add row `y`, its cells' categories (plane numbers) and its centred load value `v`, to
+    /// `sums`; `None`, adding nothing, when `v` would be a fifth distinct load value.
+    fn add_row(&self, category: &[u8; LANES], v: i16, y: usize, sums: &mut Sums) -> Option<()> {
         let slot = if v == 0 {
             None
         } else {
@@ -270,6 +295,39 @@ impl Conv1Rows {
         }
         Some(())
     }
+}
+
+/// The structure of a row given as its centred inputs `p` (see the module docs): each cell's
+/// category (plane number) and the load value, or `None` if it has not the structure.
+fn structure(p: &[Row; CATEGORIES + 1], one: i16) -> Option<([u8; LANES], i16)> {
+    // Each cell: exactly one category input, equal to `one` (counted over whole rows).
+    let mut count = [0u8; LANES];
+    let mut other = [0u8; LANES];
+    let mut category = [0u8; LANES];
+    for (c, plane) in p.iter().take(CATEGORIES).enumerate() {
+        let c = c as u8;
+        let lanes = count
+            .iter_mut()
+            .zip(other.iter_mut())
+            .zip(category.iter_mut());
+        for (((n, o), k), &v) in lanes.zip(plane) {
+            let set = u8::from(v != 0);
+            *n += set;
+            *o |= set & u8::from(v != one);
+            *k = k.wrapping_add(c * set);
+        }
+    }
+    let cells = count.iter().zip(&other).take(CELLS);
+    if cells.fold(false, |bad, (&n, &o)| bad | (n != 1) | (o != 0)) {
+        return None;
+    }
+    // The load plane: one value across the row.
+    let load = p.get(LOAD)?;
+    let v = load.first().copied().unwrap_or(0);
+    if load.iter().take(CELLS).any(|&l| l != v) {
+        return None;
+    }
+    Some((category, v))
 }
 
 /// Row `values` (one plane, one tick) centred into `out`; whether any is nonzero. 0.0 (and NaN)

@@ -32,6 +32,7 @@ use super::int8::{le_i32, Int8Layer};
 use super::requant::quantize_input;
 use super::{Plan, QValuesI8, TensorQuant};
 use crate::config::INPUT_LEN;
+use crate::window::StateWindow;
 
 /// One nonzero centred input of a layer: channel, row and column (for a dense layer the input
 /// index, 0, 0) and `p = x − z_in` (|p| ≤ 255, never 0 in a list).
@@ -321,9 +322,7 @@ impl Prepared {
     /// The int8 forward pass of `plan`, whose weights these are: the same bits as the reference
     /// kernels. About 40 kB of stack.
     pub(crate) fn forward_i8(&self, plan: &Plan<'_>, input: &[f32; INPUT_LEN]) -> QValuesI8 {
-        let [a0, a1, a2, a3, a4] = plan.header.activations;
-        let z = |a: TensorQuant| a.zero_point;
-
+        let a0 = plan.header.activations[0];
         let mut acc1 = [[0; CONV1.out_channels]; CONV1.out_h * CONV1.out_w];
         if self
             .rows1
@@ -340,8 +339,33 @@ impl Prepared {
                 &mut sums1,
             );
         }
+        self.after_conv1(plan, &acc1)
+    }
+
+    /// [`Prepared::forward_i8`] on the tensor `window` writes, from its rows; `None` when `q(1)`
+    /// quantises to the zero point (the row sums do not apply).
+    pub(crate) fn forward_window(
+        &self,
+        plan: &Plan<'_>,
+        window: &StateWindow,
+    ) -> Option<QValuesI8> {
+        let a0 = plan.header.activations[0];
+        let mut acc1 = [[0; CONV1.out_channels]; CONV1.out_h * CONV1.out_w];
+        self.rows1
+            .accumulate_window(window, a0, &self.conv1.rows, &mut acc1)?;
+        Some(self.after_conv1(plan, &acc1))
+    }
+
+    /// The pass from conv1's accumulators on.
+    fn after_conv1(
+        &self,
+        plan: &Plan<'_>,
+        acc1: &[[i32; CONV1.out_channels]; CONV1.out_h * CONV1.out_w],
+    ) -> QValuesI8 {
+        let [_, a1, a2, a3, a4] = plan.header.activations;
+        let z = |a: TensorQuant| a.zero_point;
         let mut taps1 = [Tap::default(); CONV1.output_len()];
-        let n = self.conv1.requantize(&CONV1, &acc1, z(a1), &mut taps1);
+        let n = self.conv1.requantize(&CONV1, acc1, z(a1), &mut taps1);
 
         let mut acc2 = [[0; CONV2.out_channels]; CONV2.out_h * CONV2.out_w];
         self.conv2
@@ -422,6 +446,20 @@ impl<'a> PackedPlan<'a> {
     /// stack).
     pub fn forward_i8(&self, input: &[f32; INPUT_LEN]) -> QValuesI8 {
         self.prepared.forward_i8(&self.plan, input)
+    }
+
+    /// [`PackedPlan::forward_i8`] of the input tensor `window` writes
+    /// ([`StateWindow::write_input`]), the same bits, computed from the window's rows without
+    /// reading the tensor back (see `conv1_rows.rs`).
+    pub fn forward_window(&self, window: &StateWindow) -> QValuesI8 {
+        match self.prepared.forward_window(&self.plan, window) {
+            Some(q) => q,
+            None => {
+                let mut input = [0.0; INPUT_LEN];
+                window.write_input(&mut input);
+                self.forward_i8(&input)
+            }
+        }
     }
 }
 

@@ -1,15 +1,17 @@
 //! The paper's DQN decision (Aoki et al. 2020, §III) through the firmware itself: each connected
-//! vehicle runs its own `civs_firmware::policy::Decision` (state window, circular projection,
+//! vehicle runs the firmware's decision (`civs_firmware::policy`: state window, circular projection,
 //! network load ψ, int8 Q-network) on exactly what a real OBU is handed each tick — its
 //! detections, the BSMs and CPMs it received, the tick — and broadcasts the CPM the firmware
 //! assembles when the action is Transmit.
 //!
 //! The vehicles share one [`PackedPlan`]: the blob's weights prepared once for the host's int8
-//! kernels (the same bits as the firmware's own pass, which the Cortex-M image runs).
+//! kernels (the same bits as the firmware's own pass, which the Cortex-M image runs). Each
+//! vehicle keeps a [`SharedDecision`], a `Decision` without its own plan and arena (the
+//! firmware's stages, and the outcome a `Decision` gives on the same weights).
 
 use civs_firmware::config::ObuConfig;
 use civs_firmware::messages::Cpm;
-use civs_firmware::policy::Decision;
+use civs_firmware::policy::SharedDecision;
 use civs_firmware::qnet::{PackedPlan, Plan};
 use std::sync::Arc;
 
@@ -43,8 +45,7 @@ pub fn read_blob(path: &std::path::Path) -> Result<Vec<u8>, ProtocolError> {
 
 /// One vehicle's firmware decision.
 pub struct Drl<'a> {
-    // Boxed: the window, input tensor and arena are tens of kilobytes.
-    decision: Box<Decision<'a>>,
+    decision: SharedDecision,
     packed: Arc<PackedPlan<'a>>,
 }
 
@@ -52,7 +53,7 @@ impl<'a> Drl<'a> {
     /// A fresh decision maker (empty window) on `model`.
     pub fn new(config: ObuConfig, model: &Model<'a>) -> Self {
         Drl {
-            decision: Box::new(Decision::new(config, *model.packed.plan())),
+            decision: SharedDecision::new(config),
             packed: Arc::clone(&model.packed),
         }
     }
@@ -61,7 +62,7 @@ impl<'a> Drl<'a> {
 impl Protocol for Drl<'_> {
     fn decide(&mut self, view: &ObuView<'_>) -> Option<Cpm> {
         self.decision
-            .tick_packed(&view.tick_inputs(), &self.packed)
+            .tick(&view.tick_inputs(), &self.packed)
             .cpm
     }
 }
