@@ -95,7 +95,8 @@ pub fn project_states<'c>(
             let inside = sector.within_rings(ahead * ahead + left * left);
             *point = (ahead, left, inside & !(dx * dx + dy * dy <= r * r));
         }
-        for &(ahead, left, _) in points.iter().filter(|p| p.2) {
+        let listed = points.get(..c.objects.len()).unwrap_or_default();
+        for &(ahead, left, _) in listed.iter().filter(|p| p.2) {
             mark(sector.cell_of(ahead, left), &|s| s.cpm_object = true);
         }
     }
