@@ -217,7 +217,7 @@ fn kernels_agree_on_window_rows_with_conv1_weights_at_their_bounds() {
         }),
     ];
     let mut broken = window(&|t, c| (t + c) % 13, &levels);
-    broken[input_index((3 + 4) % 13, 3, 4)] = 0.0; // tick 3, cell 4: no category
+    broken[input_index(7, 3, 4)] = 0.0; // tick 3, cell 4 (category (3 + 4) % 13): none left
     broken[input_index(12, 6, 2)] = 1.0; // tick 6, cell 2: a second one
     states.push(broken);
     assert_kernels_agree(&plan, &states);

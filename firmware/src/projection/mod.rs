@@ -93,7 +93,8 @@ pub fn project_states<'c>(
             let (dx, dy) = (x - ego.pose.x, y - ego.pose.y);
             let (ahead, left) = ego_frame.to_local(x, y);
             let inside = sector.within_rings(ahead * ahead + left * left);
-            *point = (ahead, left, inside & !(dx * dx + dy * dy <= r * r));
+            let self_report = dx * dx + dy * dy <= r * r;
+            *point = (ahead, left, inside & !self_report);
         }
         let listed = points.get(..c.objects.len()).unwrap_or_default();
         for &(ahead, left, _) in listed.iter().filter(|p| p.2) {
