@@ -183,7 +183,7 @@ impl embedded_can::blocking::Can for BusEnd {
 /// An OBU session on a thread, served on `end` of an in-memory bus until `stop` is set and the
 /// bus is quiet for the end's timeout: the CAN path of `civs hil --transport can --can-iface
 /// mem` and of the tests. The OBU asks for blocks of `block_size` consecutive frames (0: all).
-/// Returns the session's counters.
+/// The thread returns the session's counters; an error if the thread cannot be started.
 pub fn spawn_obu(
     blob: Arc<Vec<u8>>,
     format: civs_firmware::wire::isotp::CanFormat,
@@ -192,11 +192,16 @@ pub fn spawn_obu(
     block_size: u8,
     float_check: bool,
     stop: Arc<std::sync::atomic::AtomicBool>,
-) -> std::thread::JoinHandle<Result<civs_firmware::wire::ObuCounters, String>> {
+) -> std::io::Result<std::thread::JoinHandle<Result<civs_firmware::wire::ObuCounters, String>>> {
     use civs_firmware::obu::can::{CanLink, CanLinkError};
     use civs_firmware::obu::Session;
     use civs_firmware::policy::Decision;
-    std::thread::spawn(move || {
+    // The session (about 540 kB on the host: `Decision`'s prepared weights and the inbox) and
+    // its constructors' temporaries live on this thread's stack before they are boxed.
+    let builder = std::thread::Builder::new()
+        .name("civs-obu-can".into())
+        .stack_size(OBU_THREAD_STACK);
+    let spawned = builder.spawn(move || {
         let mut decision =
             Decision::from_blob(civs_firmware::config::ObuConfig::PAPER, blob.as_slice())
                 .map_err(|e| e.to_string())?;
@@ -218,5 +223,9 @@ pub fn spawn_obu(
             }
         }
         Ok(*session.counters())
-    })
+    });
+    spawned
 }
+
+/// Stack of a thread that runs an OBU session: four times what the session needs.
+const OBU_THREAD_STACK: usize = 4 << 20;

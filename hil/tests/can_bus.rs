@@ -79,6 +79,7 @@ fn spawn_obu(
         false,
         done,
     )
+    .expect("the OBU thread starts")
 }
 
 fn direct(blob: &[u8], ticks: u32) -> Vec<DecisionReport> {

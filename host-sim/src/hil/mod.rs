@@ -324,15 +324,21 @@ pub fn run(
                 if options.can_iface == "mem" {
                     let (host_end, obu_end) =
                         civs_hil::bus::bus(BusFaults::default(), i as u64, options.timeout);
-                    bus_obus.push(civs_hil::bus::spawn_obu(
-                        Arc::clone(&shared_blob),
-                        format,
-                        obu_end,
-                        (to_obu, from_obu),
-                        0,
-                        options.float_check,
-                        Arc::clone(&stop_bus_obus),
-                    ));
+                    bus_obus.push(
+                        civs_hil::bus::spawn_obu(
+                            Arc::clone(&shared_blob),
+                            format,
+                            obu_end,
+                            (to_obu, from_obu),
+                            0,
+                            options.float_check,
+                            Arc::clone(&stop_bus_obus),
+                        )
+                        .map_err(|source| HilError::Io {
+                            what: format!("{name}: cannot start the thread of its in-memory OBU"),
+                            source,
+                        })?,
+                    );
                     let place = format!(
                         "in-memory bus {i}, ids {:#x}/{:#x}",
                         0x700 + 2 * i,

@@ -61,8 +61,6 @@ impl<'a> Drl<'a> {
 
 impl Protocol for Drl<'_> {
     fn decide(&mut self, view: &ObuView<'_>) -> Option<Cpm> {
-        self.decision
-            .tick(&view.tick_inputs(), &self.packed)
-            .cpm
+        self.decision.tick(&view.tick_inputs(), &self.packed).cpm
     }
 }
