@@ -169,7 +169,8 @@ impl Horizon {
         let cross_ae = a.0 * e.1 - a.1 * e.0;
         let facing = if ccw { cross_ae < 0.0 } else { cross_ae > 0.0 };
         // Perpendicular distance to the edge's line: skip edges wholly out of range.
-        if !facing || len <= 0.0 || (cross_ae / len).abs() > range {
+        let perpendicular = (cross_ae / len).abs();
+        if !facing || len <= 0.0 || perpendicular > range {
             return None;
         }
         let alpha_a = alpha_a.unwrap_or_else(|| fast_atan2(a.1, a.0));
@@ -206,15 +207,29 @@ impl Horizon {
                 f32::INFINITY
             }
         };
-        let mut r_prev = crossing(k0);
+        // A bin already at or within the edge's perpendicular distance keeps its horizon: every
+        // crossing of the edge's line is at least that far (|cross(u, e)| ≤ |e| for a unit
+        // ray), less a relative rounding of about 1e-6, which the padding of the bound (a
+        // relative 1e-3 and 1 cm) more than covers; so the bound is farther and would not
+        // replace it. Such bins skip their crossings (each a division): behind the nearest
+        // buildings most are (profile of the SUMO co-simulation's street canyons, 2026-12-17).
+        // The crossing at a bin's far boundary is kept for the next bin's near one, as before.
+        let mut last = None;
         for k in k0..=k1 {
+            let bin = &mut self.distance[k.rem_euclid(HORIZON_BINS as i64) as usize];
+            if *bin <= perpendicular {
+                continue;
+            }
+            let r_prev = match last {
+                Some((at, r)) if at == k => r,
+                _ => crossing(k),
+            };
             let r_next = crossing(k + 1);
             let bound = r_prev.max(r_next) * (1.0 + RELATIVE_PAD) + ABSOLUTE_PAD_M;
-            let bin = &mut self.distance[k.rem_euclid(HORIZON_BINS as i64) as usize];
             if bound < *bin {
                 *bin = bound;
             }
-            r_prev = r_next;
+            last = Some((k + 1, r_next));
         }
         Some(alpha_b)
     }

@@ -534,16 +534,22 @@ impl SensingWorld {
                 || self.statics[(id.0 & !OBSTACLE_BIT) as usize].detectable;
             if !is_large(shape.radius) {
                 // A road user or street furniture: its bounds are its bounding circle's (as
-                // `min_distance_at` and `angular_extent_at` give them), and the three cuts
-                // below are taken together, without a branch (each is a coin flip to the branch
+                // `min_distance_at` and `angular_extent_at` give them). The two cuts that need
+                // no angle first (behind an ahead-only rig, beyond every bin's reach): candidates
+                // come a grid cell at a time and a cell's candidates mostly share their fate, so
+                // this branch predicts well and spares the extent (an angle, two divisions, a
+                // square root) of most rejected candidates (about 3 % of the sensing time of the
+                // SUMO co-simulation, 2026-12-17). The
+                // horizon's cut is then taken without a branch (a coin flip to the branch
                 // predictor): the item is pushed, and popped again unless it is kept.
                 let offset = Offset::new(sensor, shape.centre);
                 let dmin = circle_distance_at(offset, shape.radius);
+                if !(view.may_see(shape.centre, shape.radius) & (dmin <= max_reach)) {
+                    return;
+                }
                 let bins = bin_range(circle_extent_at(offset, shape.radius));
                 // (`dmin` is never NaN: `circle_distance_at` takes its maximum with 0.)
-                let keep = view.may_see(shape.centre, shape.radius)
-                    & (dmin <= max_reach)
-                    & (dmin <= horizon.reach_over(bins));
+                let keep = dmin <= horizon.reach_over(bins);
                 let occluder = Occluder {
                     id,
                     min_distance: dmin,

@@ -405,6 +405,16 @@ fn read_step(
     let mut states = Vec::new();
     let mut newcomers = Vec::new();
     for _ in 0..n {
+        // The fast path reads a well-formed context as it is expected to be; on anything else
+        // it leaves no trace, and the context is read again below, which finds the same states
+        // or reports the same error at the same byte as without the fast path.
+        let (at, kept, new) = (r.position(), states.len(), newcomers.len());
+        if read_context_fast(r, fixed, &mut states, &mut newcomers).is_some() {
+            continue;
+        }
+        r.seek(at);
+        states.truncate(kept);
+        newcomers.truncate(new);
         let context = r.context_subscription()?;
         let person = match context.domain {
             traci::CMD_GET_VEHICLE_VARIABLE => false,
@@ -423,6 +433,69 @@ fn read_step(
         }
     }
     Ok((states, newcomers))
+}
+
+/// One edge-context subscription response as [`Reply::context_subscription`] and [`raw_state`]
+/// read it, for a reply as SUMO sends it: every variable with status 0 and the type its id
+/// implies. Nothing is allocated for a road user seen before but its name (no
+/// [`SubscriptionResult`], no [`Value`]s): about half the reader thread's time (profile of the
+/// co-simulation of 202 road users, 2026-12-17). `None` at the first thing it does not expect
+/// (another domain, another variable or type, an error status, a value [`raw_state`] refuses, a
+/// short reply), with the states and newcomers already appended left for the caller to drop.
+fn read_context_fast(
+    r: &mut Reply<'_>,
+    fixed: &FixedTable,
+    states: &mut Vec<RawState>,
+    newcomers: &mut Newcomers,
+) -> Option<()> {
+    const WHAT: &str = "context subscription";
+    r.command_length().ok()?;
+    let response = r.u8(WHAT).ok()?;
+    if response != traci::CMD_SUBSCRIBE_EDGE_CONTEXT.wrapping_add(traci::RESPONSE_OFFSET) {
+        return None;
+    }
+    r.str(WHAT).ok()?;
+    let person = match r.u8(WHAT).ok()? {
+        traci::CMD_GET_VEHICLE_VARIABLE => false,
+        traci::CMD_GET_PERSON_VARIABLE => true,
+        _ => return None,
+    };
+    let n = r.u8(WHAT).ok()?;
+    let count = usize::try_from(r.i32(WHAT).ok()?)
+        .ok()
+        .filter(|&c| c <= r.remaining() / 4)?;
+    for _ in 0..count {
+        let at = r.position();
+        let name = r.str(WHAT).ok()?;
+        let Some(f) = fixed.of(person, name) else {
+            // A newcomer: kept whole, as the general reader keeps it.
+            r.seek(at);
+            newcomers.push((person, r.context_object(response, n).ok()?));
+            continue;
+        };
+        let mut v = Variables::default();
+        for _ in 0..n {
+            let var = r.u8(WHAT).ok()?;
+            let status = r.u8(WHAT).ok()?;
+            let tag = r.u8(WHAT).ok()?;
+            if status != 0 {
+                return None;
+            }
+            match (var, tag) {
+                (traci::VAR_POSITION, traci::TYPE_POSITION_2D) => {
+                    v.position = (r.f64(WHAT).ok()?, r.f64(WHAT).ok()?);
+                }
+                (traci::VAR_ANGLE, traci::TYPE_DOUBLE) => v.angle_deg = r.f64(WHAT).ok()?,
+                (traci::VAR_SPEED, traci::TYPE_DOUBLE) => v.speed = r.f64(WHAT).ok()?,
+                (traci::VAR_ACCELERATION, traci::TYPE_DOUBLE) => {
+                    v.acceleration = Some(r.f64(WHAT).ok()?);
+                }
+                _ => return None,
+            }
+        }
+        states.extend(v.state(name, person, f).ok()?);
+    }
+    Some(())
 }
 
 /// The answers to [`newcomer_commands`]: each newcomer's fixed variables, recorded in `fixed`;
@@ -697,24 +770,13 @@ fn raw_state(
     person: bool,
     fixed: &Fixed,
 ) -> Result<Option<RawState>, String> {
-    let mut s = RawState {
-        person,
-        name: sub.object.clone(),
-        x: f64::NAN,
-        y: f64::NAN,
-        angle_deg: f64::NAN,
-        speed: f64::NAN,
-        acceleration: None,
-        kind: fixed.kind,
-        length: fixed.length,
-        width: fixed.width,
-    };
+    let mut v = Variables::default();
     for (var, value) in &sub.values {
         match (*var, value) {
-            (traci::VAR_POSITION, Value::Position(x, y)) => (s.x, s.y) = (*x, *y),
-            (traci::VAR_ANGLE, Value::Double(v)) => s.angle_deg = *v,
-            (traci::VAR_SPEED, Value::Double(v)) => s.speed = *v,
-            (traci::VAR_ACCELERATION, Value::Double(v)) => s.acceleration = Some(*v),
+            (traci::VAR_POSITION, Value::Position(x, y)) => v.position = (*x, *y),
+            (traci::VAR_ANGLE, Value::Double(a)) => v.angle_deg = *a,
+            (traci::VAR_SPEED, Value::Double(a)) => v.speed = *a,
+            (traci::VAR_ACCELERATION, Value::Double(a)) => v.acceleration = Some(*a),
             (var, Value::Error(msg)) => {
                 return Err(format!(
                     "SUMO could not give variable 0x{var:02x} of `{}`: {msg}",
@@ -729,22 +791,58 @@ fn raw_state(
             }
         }
     }
-    for (name, v) in [
-        ("position", s.x),
-        ("angle", s.angle_deg),
-        ("speed", s.speed),
-    ] {
-        if !v.is_finite() {
-            return Err(format!(
-                "the subscription of `{}` has no {name}",
-                sub.object
-            ));
+    v.state(&sub.object, person, fixed)
+}
+
+/// A road user's subscribed values, as read (NaN or `None` for a variable not sent).
+struct Variables {
+    position: (f64, f64),
+    angle_deg: f64,
+    speed: f64,
+    acceleration: Option<f64>,
+}
+
+impl Default for Variables {
+    fn default() -> Self {
+        Variables {
+            position: (f64::NAN, f64::NAN),
+            angle_deg: f64::NAN,
+            speed: f64::NAN,
+            acceleration: None,
         }
     }
-    if s.x <= traci::INVALID_DOUBLE || s.y <= traci::INVALID_DOUBLE {
-        return Ok(None);
+}
+
+impl Variables {
+    /// The state of road user `name`; `None` when SUMO reports no position (a vehicle not on
+    /// the road); an error naming what is missing.
+    fn state(self, name: &str, person: bool, fixed: &Fixed) -> Result<Option<RawState>, String> {
+        let (x, y) = self.position;
+        for (what, v) in [
+            ("position", x),
+            ("angle", self.angle_deg),
+            ("speed", self.speed),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("the subscription of `{name}` has no {what}"));
+            }
+        }
+        if x <= traci::INVALID_DOUBLE || y <= traci::INVALID_DOUBLE {
+            return Ok(None);
+        }
+        Ok(Some(RawState {
+            person,
+            name: name.to_string(),
+            x,
+            y,
+            angle_deg: self.angle_deg,
+            speed: self.speed,
+            acceleration: self.acceleration,
+            kind: fixed.kind,
+            length: fixed.length,
+            width: fixed.width,
+        }))
     }
-    Ok(Some(s))
 }
 
 impl TrafficSource for TraciTraffic {

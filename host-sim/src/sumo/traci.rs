@@ -206,6 +206,16 @@ impl<'a> Reply<'a> {
         self.command = command;
     }
 
+    /// The cursor's offset, to come back to with [`Reply::seek`].
+    pub fn position(&self) -> usize {
+        self.pos
+    }
+
+    /// Move the cursor to `pos`, an offset [`Reply::position`] gave.
+    pub fn seek(&mut self, pos: usize) {
+        self.pos = pos.min(self.bytes.len());
+    }
+
     /// Bytes left.
     pub fn remaining(&self) -> usize {
         self.bytes.len() - self.pos
@@ -259,6 +269,20 @@ impl<'a> Reply<'a> {
             .map_err(|_| self.malformed(format!("negative length {n} of {what}")))?;
         let b = self.take(n, what)?;
         String::from_utf8(b.to_vec()).map_err(|_| SumoError::Malformed {
+            command: command_name(self.command).to_string(),
+            offset: at,
+            detail: format!("{what} is not UTF-8"),
+        })
+    }
+
+    /// A length-prefixed UTF-8 string, borrowed from the reply.
+    pub fn str(&mut self, what: &str) -> Result<&'a str, SumoError> {
+        let at = self.pos;
+        let n = self.i32(what)?;
+        let n = usize::try_from(n)
+            .map_err(|_| self.malformed(format!("negative length {n} of {what}")))?;
+        let b = self.take(n, what)?;
+        std::str::from_utf8(b).map_err(|_| SumoError::Malformed {
             command: command_name(self.command).to_string(),
             offset: at,
             detail: format!("{what} is not UTF-8"),
@@ -471,15 +495,21 @@ impl Reply<'_> {
             })?;
         let mut objects = Vec::with_capacity(count);
         for _ in 0..count {
-            let object = self.string("context object")?;
-            let values = self.variables(n)?;
-            objects.push(SubscriptionResult {
-                response,
-                object,
-                values,
-            });
+            objects.push(self.context_object(response, n)?);
         }
         Ok(ContextResult { domain, objects })
+    }
+
+    /// One object of a context-subscription response (`response` is the context's response
+    /// id, `n` its variable count): its id and `n` variables.
+    pub fn context_object(&mut self, response: u8, n: u8) -> Result<SubscriptionResult, SumoError> {
+        let object = self.string("context object")?;
+        let values = self.variables(n)?;
+        Ok(SubscriptionResult {
+            response,
+            object,
+            values,
+        })
     }
 
     /// A typed value of variable `var` (for its error message).
