@@ -1,5 +1,7 @@
 //! The host's end of one OBU over UDP: send a tick's datagrams, paced, and collect the OBU's
-//! replies up to a `Ping`/`Pong` barrier, with a timeout.
+//! replies up to a `Ping`/`Pong` barrier, with a timeout. Each run of datagrams goes out in one
+//! `sendmmsg` (one frame per datagram still), the replies come in with `recvmmsg`, and the
+//! host polls briefly before it sleeps on the socket ([`ObuLink::set_spin`]).
 
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
@@ -7,6 +9,8 @@ use std::time::{Duration, Instant};
 
 use civs_firmware::config::MAX_FRAME;
 use civs_firmware::wire::{self, FrameError, ObuCounters, WireMessage};
+
+use crate::udp::{self, RecvBatch, Wait};
 
 /// Datagrams sent before the host waits for the OBU to catch up (a `Ping` it must answer):
 /// bounds what sits in the OBU's receive buffer (a tick can be hundreds of datagrams, and
@@ -115,6 +119,15 @@ impl Link for ObuLink {
     }
 }
 
+/// How long the host polls its socket without blocking before it sleeps on it, by default
+/// ([`ObuLink::set_spin`]): about one int8 forward pass, so a lock-step answer is usually caught
+/// awake.
+pub const DEFAULT_SPIN: Duration = Duration::from_micros(100);
+
+/// Datagrams one receive takes at most on the host (an OBU answers a tick with a decision, its
+/// CPM, a fault and the barrier's `Pong`).
+const HOST_RECV_BATCH: usize = 8;
+
 /// One OBU as the host sees it.
 #[derive(Debug)]
 pub struct ObuLink {
@@ -122,8 +135,11 @@ pub struct ObuLink {
     addr: SocketAddr,
     socket: UdpSocket,
     timeout: Duration,
+    spin: Duration,
     nonce: u32,
-    buf: Vec<u8>,
+    /// What the last receive got, and how much of it has been read.
+    rx: RecvBatch,
+    next: usize,
 }
 
 impl ObuLink {
@@ -142,9 +158,17 @@ impl ObuLink {
             addr,
             socket,
             timeout,
+            spin: DEFAULT_SPIN,
             nonce: 0,
-            buf: vec![0u8; MAX_FRAME + 1],
+            rx: RecvBatch::new(HOST_RECV_BATCH),
+            next: 0,
         })
+    }
+
+    /// Poll for answers without blocking for `spin` before sleeping on the socket (zero: sleep
+    /// at once; spinning costs a core while the OBU decides).
+    pub fn set_spin(&mut self, spin: Duration) {
+        self.spin = spin;
     }
 
     /// The OBU's name.
@@ -178,28 +202,69 @@ impl ObuLink {
             .map_err(|e| self.io(e))
     }
 
+    /// Send `datagrams` in order, one each, in as few system calls as it allows (`sendmmsg`).
+    pub fn send_all(&self, datagrams: &[Vec<u8>]) -> Result<(), LinkError> {
+        for chunk in datagrams.chunks(udp::RECV_BATCH) {
+            let mut refs: [&[u8]; udp::RECV_BATCH] = [&[]; udp::RECV_BATCH];
+            for (r, d) in refs.iter_mut().zip(chunk) {
+                *r = d;
+            }
+            self.send_refs(refs.get(..chunk.len()).unwrap_or(&[]))?;
+        }
+        Ok(())
+    }
+
+    fn send_refs(&self, datagrams: &[&[u8]]) -> Result<(), LinkError> {
+        udp::send_batch(&self.socket, datagrams, None).map_err(|e| self.io(e))
+    }
+
     /// Send `datagrams` in order, pausing for a barrier every [`PACE_DATAGRAMS`], then a last
     /// barrier; returns every message the OBU sent meanwhile, in order (the `Pong`s left out).
+    /// Each run of datagrams goes out with its `Ping` in one `sendmmsg`.
     pub fn exchange(&mut self, datagrams: &[Vec<u8>]) -> Result<Vec<WireMessage>, LinkError> {
         let mut replies = Vec::new();
-        for chunk in datagrams.chunks(PACE_DATAGRAMS) {
-            for d in chunk {
-                self.send_raw(d)?;
+        let mut chunks = datagrams.chunks(PACE_DATAGRAMS);
+        let mut chunk = chunks.next().unwrap_or(&[]);
+        loop {
+            let (nonce, ping, ping_len) = self.next_ping()?;
+            let mut refs: [&[u8]; PACE_DATAGRAMS + 1] = [&[]; PACE_DATAGRAMS + 1];
+            for (r, d) in refs.iter_mut().zip(chunk) {
+                *r = d;
             }
-            self.barrier(&mut replies)?;
+            if let Some(r) = refs.get_mut(chunk.len()) {
+                *r = ping.get(..ping_len).unwrap_or(&[]);
+            }
+            self.send_refs(refs.get(..=chunk.len()).unwrap_or(&[]))?;
+            self.await_pong(nonce, &mut replies)?;
+            match chunks.next() {
+                Some(c) => chunk = c,
+                None => return Ok(replies),
+            }
         }
-        if datagrams.is_empty() {
-            self.barrier(&mut replies)?;
-        }
-        Ok(replies)
+    }
+
+    /// The next barrier's nonce and its `Ping`, framed.
+    fn next_ping(&mut self) -> Result<(u32, [u8; 32], usize), LinkError> {
+        self.nonce = self.nonce.wrapping_add(1);
+        let nonce = self.nonce;
+        let mut ping = [0u8; 32];
+        let len = wire::encode(&WireMessage::Ping { nonce }, &mut ping).map_err(|source| {
+            LinkError::Encode {
+                name: self.name.clone(),
+                source,
+            }
+        })?;
+        Ok((nonce, ping, len))
     }
 
     /// Send a `Ping` and collect messages until its `Pong` arrives (or the timeout).
     pub fn barrier(&mut self, replies: &mut Vec<WireMessage>) -> Result<(), LinkError> {
-        self.nonce = self.nonce.wrapping_add(1);
-        let nonce = self.nonce;
-        let ping = self.frame(&WireMessage::Ping { nonce })?;
-        self.send_raw(&ping)?;
+        let (nonce, ping, len) = self.next_ping()?;
+        self.send_raw(ping.get(..len).unwrap_or(&[]))?;
+        self.await_pong(nonce, replies)
+    }
+
+    fn await_pong(&mut self, nonce: u32, replies: &mut Vec<WireMessage>) -> Result<(), LinkError> {
         let started = Instant::now();
         loop {
             let left = self.timeout.saturating_sub(started.elapsed());
@@ -217,26 +282,48 @@ impl ObuLink {
         self.recv_within(self.timeout)
     }
 
-    fn recv_within(&mut self, left: Duration) -> Result<WireMessage, LinkError> {
-        if left.is_zero() {
-            return Err(self.timed_out());
-        }
-        self.socket
-            .set_read_timeout(Some(left))
-            .map_err(|e| self.io(e))?;
-        let n = match self.socket.recv(&mut self.buf) {
-            Ok(n) => n,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
-                ) =>
-            {
-                return Err(self.timed_out())
+    /// Fill the receive batch: what waits now, else what arrives while spinning, else sleep on
+    /// the socket until `left` has passed.
+    fn fill(&mut self, left: Duration) -> Result<(), LinkError> {
+        let started = Instant::now();
+        let mut spun = false;
+        loop {
+            match self.rx.recv(&self.socket, HOST_RECV_BATCH, Wait::No) {
+                Ok(_) => {
+                    self.next = 0;
+                    return Ok(());
+                }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {}
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(self.io(e)),
             }
-            Err(e) => return Err(self.io(e)),
-        };
-        let datagram = self.buf.get(..n).unwrap_or(&[]);
+            let elapsed = started.elapsed();
+            if !spun && elapsed < self.spin.min(left) {
+                std::thread::yield_now();
+                continue;
+            }
+            spun = true;
+            let rest = left.saturating_sub(elapsed);
+            if rest.is_zero() {
+                return Err(self.timed_out());
+            }
+            // Woken by a datagram or an error (which the receive then reports), or timed out
+            // (the next round finds nothing and `rest` is zero).
+            udp::wait_readable(&self.socket, rest).map_err(|e| self.io(e))?;
+        }
+    }
+
+    fn recv_within(&mut self, left: Duration) -> Result<WireMessage, LinkError> {
+        if self.next >= self.rx.len() {
+            if left.is_zero() {
+                return Err(self.timed_out());
+            }
+            self.fill(left)?;
+        }
+        let k = self.next;
+        self.next += 1;
+        let datagram = self.rx.get(k).map_or(&[][..], |(d, _)| d);
+        let n = datagram.len();
         match wire::decode(datagram) {
             Ok((m, used)) if used == n => Ok(m),
             Ok((_, used)) => Err(LinkError::BadReply {

@@ -44,6 +44,10 @@ struct Args {
     /// Also run the f32 path each tick and report its Q-values (the blob needs float weights).
     #[arg(long)]
     float_check: bool,
+    /// With --udp: poll the socket without blocking for this many microseconds before sleeping
+    /// on it (0: sleep at once). Catches a tick's datagrams and the host's next tick awake.
+    #[arg(long, value_name = "US", default_value_t = civs_hil::udp::DEFAULT_SPIN.as_micros() as u64)]
+    spin_us: u64,
     /// Exit when standard input closes (the parent that started it has gone).
     #[arg(long)]
     exit_with_parent: bool,
@@ -72,11 +76,16 @@ fn main() -> anyhow::Result<()> {
     };
     let socket =
         UdpSocket::bind(bind).with_context(|| format!("{}: cannot bind UDP {bind}", args.name))?;
+    // Best effort: several ticks in flight of small datagrams overflow Linux's default.
+    let _ = civs_hil::udp::set_recv_buffer(&socket, civs_hil::udp::RECV_BUFFER);
     let local = socket.local_addr()?;
     let mut stdout = std::io::stdout();
     writeln!(stdout, "{READY_PREFIX}{local}")?;
     stdout.flush()?;
-    civs_hil::udp::serve(&socket, &mut session, None)
+    let options = civs_hil::udp::ServeOptions {
+        spin: std::time::Duration::from_micros(args.spin_us),
+    };
+    civs_hil::udp::serve_with(&socket, &mut session, None, options)
         .with_context(|| format!("{}: serving UDP {local}", args.name))?;
     Ok(())
 }

@@ -40,6 +40,16 @@ pub struct BenchUdpArgs {
     /// Also write the figures as JSON to this file.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// The host polls for answers without blocking this long before sleeping on its socket
+    /// (0: sleep at once) [default: civs-hil's `link::DEFAULT_SPIN`].
+    #[arg(long, value_name = "US")]
+    pub spin_us: Option<u64>,
+    /// Passed to the `civs-obu` started here as `--spin-us` [default: its own].
+    #[arg(long, value_name = "US")]
+    pub obu_spin_us: Option<u64>,
+    /// Send a tick's datagrams one `send` each, as before batching (for comparison).
+    #[arg(long)]
+    pub one_send_per_datagram: bool,
     /// The `civs-obu` program [default: beside this executable, or $CIVS_OBU].
     #[arg(long, value_name = "FILE")]
     pub obu_bin: Option<PathBuf>,
@@ -204,13 +214,21 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
                 .obu_bin
                 .clone()
                 .unwrap_or_else(civs_hil::default_obu_binary);
-            let p = ObuProcess::spawn(&bin, &[], "bench-obu", &path, "127.0.0.1:0", &[])?;
+            let extra: Vec<String> = a
+                .obu_spin_us
+                .map(|us| vec!["--spin-us".into(), us.to_string()])
+                .unwrap_or_default();
+            let p = ObuProcess::spawn(&bin, &[], "bench-obu", &path, "127.0.0.1:0", &extra)?;
             let addr = p.addr();
             process = Some(p);
             addr
         }
     };
     let mut link = ObuLink::connect("bench-obu", addr, Duration::from_secs(2))?;
+    if let Some(us) = a.spin_us {
+        link.set_spin(Duration::from_micros(us));
+    }
+    let batched = !a.one_send_per_datagram;
     link.reset()?;
     // A Transmit is followed by its CPM only when the tick has an object to report
     // (`policy::cpm_of`); the benchmark tick's detections all have finite positions.
@@ -220,7 +238,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
         .collect::<anyhow::Result<_>>()?;
     // Warm up both ends.
     for t in 0..200u32 {
-        round_trip(&mut link, &frames(&tick(t, a))?, cpm_follows)?;
+        round_trip(&mut link, &frames(&tick(t, a))?, cpm_follows, batched)?;
     }
     let mut ping = Vec::with_capacity(a.rounds);
     for (n, f) in ping_frames.iter().enumerate() {
@@ -241,7 +259,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
     let mut rtt = Vec::with_capacity(a.rounds);
     let all = Instant::now();
     for f in &ticks {
-        rtt.push(round_trip(&mut link, f, cpm_follows)?);
+        rtt.push(round_trip(&mut link, f, cpm_follows, batched)?);
     }
     let wall = all.elapsed();
     // Pipelined: keep PIPELINE ticks in flight; replies come back in order.
@@ -249,9 +267,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
     let all = Instant::now();
     let mut in_flight = 0usize;
     for f in &ticks {
-        for d in f {
-            link.send_raw(d)?;
-        }
+        send_tick(&link, f, batched)?;
         in_flight += 1;
         if in_flight == PIPELINE {
             await_decision(&mut link, cpm_follows)?;
@@ -362,12 +378,23 @@ fn round_trip(
     link: &mut ObuLink,
     frames: &[Vec<u8>],
     cpm_follows: bool,
+    batched: bool,
 ) -> anyhow::Result<Duration> {
     let started = Instant::now();
-    for f in frames {
-        link.send_raw(f)?;
-    }
+    send_tick(link, frames, batched)?;
     Ok(await_decision(link, cpm_follows)? - started)
+}
+
+/// A tick's datagrams, in one `sendmmsg` when `batched`, else one `send` each.
+fn send_tick(link: &ObuLink, frames: &[Vec<u8>], batched: bool) -> anyhow::Result<()> {
+    if batched {
+        link.send_all(frames)?;
+    } else {
+        for f in frames {
+            link.send_raw(f)?;
+        }
+    }
+    Ok(())
 }
 
 /// Wait for the next `Decision` (then its `TransmitCpm` after a Transmit, when the tick has an
