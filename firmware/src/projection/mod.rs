@@ -40,11 +40,14 @@ mod sector;
 
 pub use category::{Category, CellState, Local};
 
-use crate::config::{ObuConfig, CELLS, MAX_OBJECTS, RINGS, SLICES};
+use crate::config::{ObuConfig, CELLS, RINGS, SLICES};
 use crate::messages::{Bsm, Cpm, PerceivedObject};
 
 use occlusion::{covered_width, shadows_of};
 use sector::Sector;
+
+/// Received objects taken to the ego's frame at once (see `project_states`).
+const LANES: usize = 8;
 
 /// The state of every cell this tick (see the module docs for the rules).
 pub fn project_states<'c>(
@@ -81,24 +84,41 @@ pub fn project_states<'c>(
             s.bsm = true;
             s.cpm = true;
         });
-        // Most reported objects lie beyond the rings: first, without a branch, each object's
-        // ego-frame point and whether it can be in a cell (within the outer ring and not the
-        // ego reported back to itself, which is no object of its surroundings); then the cells
-        // of those only. The same arithmetic as `cell_of` alone, so the same cells.
+        // Most reported objects lie beyond the rings: first, without a branch and eight objects
+        // at a time in arrays of one coordinate each (so that the compiler computes them in
+        // vector registers), each object's ego-frame point and whether it can be in a cell
+        // (within the outer ring and not the ego reported back to itself, which is no object of
+        // its surroundings); then the cells of those only. The same arithmetic, in the same
+        // order, as `cell_of` on each object alone, so the same cells.
         let sender = c.pose.frame();
         let r = config.self_report_radius_m;
-        let mut points = [(0.0f32, 0.0f32, false); MAX_OBJECTS];
-        for (point, o) in points.iter_mut().zip(&c.objects) {
-            let (x, y) = sender.to_world(o.ahead, o.left);
-            let (dx, dy) = (x - ego.pose.x, y - ego.pose.y);
-            let (ahead, left) = ego_frame.to_local(x, y);
-            let inside = sector.within_rings(ahead * ahead + left * left);
-            let self_report = dx * dx + dy * dy <= r * r;
-            *point = (ahead, left, inside & !self_report);
-        }
-        let listed = points.get(..c.objects.len()).unwrap_or_default();
-        for &(ahead, left, _) in listed.iter().filter(|p| p.2) {
-            mark(sector.cell_of(ahead, left), &|s| s.cpm_object = true);
+        for chunk in c.objects.chunks(LANES) {
+            let mut ahead_in = [0.0f32; LANES];
+            let mut left_in = [0.0f32; LANES];
+            for ((a, l), o) in ahead_in.iter_mut().zip(left_in.iter_mut()).zip(chunk) {
+                *a = o.ahead;
+                *l = o.left;
+            }
+            let mut points = [(0.0f32, 0.0f32); LANES];
+            let mut keep = [false; LANES];
+            for (((point, keep), &a), &l) in points
+                .iter_mut()
+                .zip(keep.iter_mut())
+                .zip(&ahead_in)
+                .zip(&left_in)
+            {
+                let (x, y) = sender.to_world(a, l);
+                let (dx, dy) = (x - ego.pose.x, y - ego.pose.y);
+                let (ahead, left) = ego_frame.to_local(x, y);
+                let inside = sector.within_rings(ahead * ahead + left * left);
+                let self_report = dx * dx + dy * dy <= r * r;
+                *point = (ahead, left);
+                *keep = inside & !self_report;
+            }
+            // Padding lanes past the chunk's objects are never marked.
+            for (&(ahead, left), _) in points.iter().zip(keep).take(chunk.len()).filter(|p| p.1) {
+                mark(sector.cell_of(ahead, left), &|s| s.cpm_object = true);
+            }
         }
     }
 
