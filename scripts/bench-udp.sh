@@ -19,9 +19,14 @@ mkdir -p "$out"
 ns=civs-bench-$$
 obu_pid=
 cleanup() {
-    [ -n "$obu_pid" ] && kill "$obu_pid" 2>/dev/null && wait "$obu_pid" 2>/dev/null
-    ip netns del "$ns" 2>/dev/null || true
-    ip link del vhb$$ 2>/dev/null || true
+    set +e
+    if [ -n "$obu_pid" ]; then
+        kill "$obu_pid" 2>/dev/null
+        wait "$obu_pid" 2>/dev/null
+    fi
+    ip netns del "$ns" 2>/dev/null
+    ip link del "vhb$$" 2>/dev/null
+    return 0
 }
 trap cleanup EXIT INT TERM
 

@@ -583,3 +583,50 @@ fn print_out(text: &str) -> anyhow::Result<()> {
         written => written.context("cannot write to standard output"),
     }
 }
+
+/// `e` and its causes on one line, as `civs` prints an error: each cause after a `: `, left out
+/// where the text before it already ends with it (most of the errors here name their source in
+/// their own message, as `cannot read model blob PATH: No such file or directory` does).
+pub fn error_report(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !out.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_report;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("cannot read model blob m.blob: {source}")]
+    struct Named {
+        #[source]
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn a_cause_the_message_already_names_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let e = anyhow::Error::new(Named { source: io });
+        assert_eq!(
+            error_report(&e),
+            "cannot read model blob m.blob: No such file"
+        );
+    }
+
+    #[test]
+    fn a_context_and_a_cause_it_does_not_name_are_joined() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let e = anyhow::Error::new(Named { source: io }).context("run drl-101");
+        assert_eq!(
+            error_report(&e),
+            "run drl-101: cannot read model blob m.blob: No such file"
+        );
+    }
+}

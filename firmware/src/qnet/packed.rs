@@ -148,19 +148,75 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
         }
     }
 
+    /// [`Scatter::scatter`] for two inputs at the same position (`a.y == b.y`, `a.x == b.x`),
+    /// which cover the same outputs: `add(row_a, row_b, sums)` once per output position, so the
+    /// accumulators are read and written once for both.
+    #[inline(always)]
+    fn scatter_pair<A>(
+        &self,
+        shape: &LayerShape,
+        a: &Tap,
+        b: &Tap,
+        acc: &mut [[A; OUT]; POS],
+        add: impl Fn(&[i8; OUT], &[i8; OUT], &mut [A; OUT]),
+    ) {
+        let (y, x) = (usize::from(a.y), usize::from(a.x));
+        let (ca, cb) = (usize::from(a.c), usize::from(b.c));
+        let (oy0, oy1) = covering(y, shape.pad, shape.stride, shape.kernel_h, shape.out_h);
+        let (ox0, ox1) = covering(x, shape.pad, shape.stride, shape.kernel_w, shape.out_w);
+        for oy in oy0..oy1 {
+            let ky = y + shape.pad - oy * shape.stride;
+            let rows_a = self.rows.get((ca * shape.kernel_h + ky) * shape.kernel_w..);
+            let rows_b = self.rows.get((cb * shape.kernel_h + ky) * shape.kernel_w..);
+            let sums = acc.get_mut(oy * shape.out_w..);
+            let (Some(rows_a), Some(rows_b), Some(sums)) = (rows_a, rows_b, sums) else {
+                continue;
+            };
+            for ox in ox0..ox1 {
+                let kx = x + shape.pad - ox * shape.stride;
+                if let (Some(ra), Some(rb), Some(sum)) =
+                    (rows_a.get(kx), rows_b.get(kx), sums.get_mut(ox))
+                {
+                    add(ra, rb, sum);
+                }
+            }
+        }
+    }
+
     /// The layer's int32 accumulators (without bias) at every output position, `[pos][o]`,
-    /// from the nonzero inputs `taps`, into `acc` (zeroed first).
+    /// from the nonzero inputs `taps`, into `acc` (zeroed first). Two consecutive inputs at one
+    /// position (the lists are position-major) are scattered together, so each accumulator is
+    /// loaded and stored once for both; wrapping integer sums are the same in any order. (Four
+    /// at a time, written generically over the group's size, was 10 % slower here.)
     #[inline(always)]
     fn accumulate(&self, shape: &LayerShape, taps: &[Tap], acc: &mut [[i32; OUT]; POS]) {
         *acc = [[0; OUT]; POS];
-        for tap in taps {
-            let p = tap.p;
-            self.scatter(shape, tap, acc, |row, sum| {
-                for (a, &w) in sum.iter_mut().zip(row) {
-                    // |p · w| ≤ 255 · 128 < 2^15: the 16-bit product is exact.
-                    *a = a.wrapping_add(i32::from(p.wrapping_mul(i16::from(w))));
+        // |p · w| ≤ 255 · 128 < 2^15: the 16-bit products are exact.
+        let mut rest = taps;
+        loop {
+            match rest {
+                [a, b, tail @ ..] if a.y == b.y && a.x == b.x => {
+                    let (pa, pb) = (a.p, b.p);
+                    self.scatter_pair(shape, a, b, acc, |ra, rb, sum| {
+                        for ((s, &wa), &wb) in sum.iter_mut().zip(ra).zip(rb) {
+                            let both = i32::from(pa.wrapping_mul(i16::from(wa)))
+                                .wrapping_add(i32::from(pb.wrapping_mul(i16::from(wb))));
+                            *s = s.wrapping_add(both);
+                        }
+                    });
+                    rest = tail;
                 }
-            });
+                [a, tail @ ..] => {
+                    let p = a.p;
+                    self.scatter(shape, a, acc, |row, sum| {
+                        for (s, &w) in sum.iter_mut().zip(row) {
+                            *s = s.wrapping_add(i32::from(p.wrapping_mul(i16::from(w))));
+                        }
+                    });
+                    rest = tail;
+                }
+                [] => break,
+            }
         }
     }
 
