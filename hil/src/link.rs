@@ -120,8 +120,8 @@ impl Link for ObuLink {
 }
 
 /// How long the host polls its socket without blocking before it sleeps on it, by default
-/// ([`ObuLink::set_spin`]): about one int8 forward pass, so a lock-step answer is usually caught
-/// awake.
+/// ([`ObuLink::set_spin`]): about one lock-step round trip on loopback (p50 80–130 µs, see
+/// `docs/hil.md`), so an answer is usually caught awake.
 pub const DEFAULT_SPIN: Duration = Duration::from_micros(100);
 
 /// Datagrams one receive takes at most on the host (an OBU answers a tick with a decision, its

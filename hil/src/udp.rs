@@ -173,10 +173,23 @@ pub fn send_batch(
 ) -> io::Result<()> {
     let mut rest = datagrams;
     while !rest.is_empty() {
-        let sent = sys::send_batch(socket, rest, to)?;
-        rest = rest.get(sent.max(1)..).unwrap_or(&[]);
+        match sys::send_batch(socket, rest, to) {
+            Ok(0) => return Err(nothing_sent()),
+            Ok(sent) => rest = rest.get(sent..).unwrap_or(&[]),
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
     }
     Ok(())
+}
+
+/// A send call that took none of its datagrams (the system never does this for a non-empty
+/// batch; reported rather than skipped, so no frame is lost silently).
+fn nothing_sent() -> io::Error {
+    io::Error::new(
+        io::ErrorKind::WriteZero,
+        "the system sent none of the datagrams",
+    )
 }
 
 /// Replies waiting to be sent, each to the sender of the datagram it answers.
@@ -241,7 +254,13 @@ impl Replies {
             let mut rest = datagrams.get(..run).unwrap_or(&[]);
             while !rest.is_empty() {
                 match sys::send_batch(socket, rest, peer) {
-                    Ok(sent) => rest = rest.get(sent.max(1)..).unwrap_or(&[]),
+                    Ok(0) => {
+                        self.lens.clear();
+                        self.peers.clear();
+                        return Err(nothing_sent().into());
+                    }
+                    Ok(sent) => rest = rest.get(sent..).unwrap_or(&[]),
+                    Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
                     Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {
                         rest = rest.get(1..).unwrap_or(&[]);
                     }
@@ -611,7 +630,8 @@ mod sys {
                         *peer = Some(from);
                         n += 1;
                     }
-                    Err(e) if n > 0 && e.kind() == io::ErrorKind::WouldBlock => break,
+                    // What was received is kept; a later error comes back on the next call.
+                    Err(_) if n > 0 => break,
                     Err(e) => return Err(e),
                 }
             }

@@ -591,7 +591,9 @@ pub fn error_report(e: &anyhow::Error) -> String {
     let mut out = e.to_string();
     for cause in e.chain().skip(1) {
         let text = cause.to_string();
-        if !out.ends_with(&text) {
+        // A cause the text already ends with, after a `: ` (or as all of it).
+        let named = out == text || out.ends_with(&format!(": {text}"));
+        if !named {
             out.push_str(": ");
             out.push_str(&text);
         }
@@ -618,6 +620,13 @@ mod tests {
             error_report(&e),
             "cannot read model blob m.blob: No such file"
         );
+    }
+
+    #[test]
+    fn a_cause_that_only_ends_a_word_of_the_message_is_still_printed() {
+        let io = std::io::Error::new(std::io::ErrorKind::TimedOut, "timed out");
+        let e = anyhow::Error::new(io).context("SUMO connection timed out");
+        assert_eq!(error_report(&e), "SUMO connection timed out: timed out");
     }
 
     #[test]

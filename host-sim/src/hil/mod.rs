@@ -148,6 +148,15 @@ pub enum HilError {
     NoObu,
 }
 
+/// Sets its flag when dropped.
+struct StopOnDrop(Arc<AtomicBool>);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+}
+
 /// What a host-in-the-loop run found.
 #[derive(Clone, Debug)]
 pub struct HilReport {
@@ -291,6 +300,9 @@ pub fn run(
     let mut processes = Vec::with_capacity(options.obus);
     let mut links: Vec<Box<dyn Link>> = Vec::new();
     let stop_bus_obus = Arc::new(AtomicBool::new(false));
+    // Whichever way this function returns (an error included), the in-memory OBUs it started
+    // stop once their bus is quiet.
+    let _stop_on_return = StopOnDrop(Arc::clone(&stop_bus_obus));
     let mut bus_obus = Vec::new();
     match options.transport {
         Transport::Udp => {
@@ -400,8 +412,8 @@ pub fn run(
     let obus = pool.finish();
     stop_bus_obus.store(true, Ordering::SeqCst);
     for t in bus_obus {
-        // Its counters reached the report over the bus already; a thread that failed to start
-        // shows there as a lost OBU.
+        // Its counters reached the report over the bus already (a thread that could not start
+        // ended the run with an error before this).
         let _ = t.join();
     }
     Ok(HilReport {
