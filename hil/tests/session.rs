@@ -76,9 +76,17 @@ fn frame(m: &WireMessage) -> Vec<u8> {
     out
 }
 
+/// A decision on `blob`, boxed where it is built: a host `Decision` is about 410 kB (the `Wide`
+/// kernels' prepared weights), and a test thread's 2 MiB stack cannot hold several of it with
+/// the temporaries of its constructors.
+#[inline(never)]
+fn boxed_decision(blob: &[u8]) -> Box<Decision<'_>> {
+    Box::new(Decision::from_blob(ObuConfig::PAPER, blob).unwrap())
+}
+
 /// The decision `Decision::tick` takes on the same inputs, ticks 0..n in order.
 fn direct_reports(blob: &[u8], ticks: u32) -> Vec<DecisionReport> {
-    let mut d = Decision::from_blob(ObuConfig::PAPER, blob).unwrap();
+    let mut d = boxed_decision(blob);
     (0..ticks)
         .map(|t| {
             let m = tick_messages(t);
@@ -106,10 +114,9 @@ fn direct_reports(blob: &[u8], ticks: u32) -> Vec<DecisionReport> {
         .collect()
 }
 
+#[inline(never)]
 fn session(blob: &[u8]) -> Box<Session<'_>> {
-    Box::new(Session::new(
-        Decision::from_blob(ObuConfig::PAPER, blob).unwrap(),
-    ))
+    Box::new(Session::new(*boxed_decision(blob)))
 }
 
 fn feed(session: &mut Session<'_>, datagram: &[u8]) -> Vec<WireMessage> {

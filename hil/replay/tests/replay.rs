@@ -76,8 +76,17 @@ fn blob() -> Vec<u8> {
     civs_model::random_blob(4, 16, true).unwrap()
 }
 
+/// A decision on `blob`, boxed where it is built: a host `Decision` is about 410 kB (the `Wide`
+/// kernels' prepared weights), and a test thread's 2 MiB stack cannot hold several of it with
+/// the temporaries of its constructors.
+#[inline(never)]
+fn boxed_decision(blob: &[u8]) -> Box<Decision<'_>> {
+    Box::new(Decision::from_blob(ObuConfig::PAPER, blob).unwrap())
+}
+
+#[inline(never)]
 fn replay_text(blob: &[u8], script: &[u8]) -> Result<String, ReplayError> {
-    let mut decision = Decision::from_blob(ObuConfig::PAPER, blob).unwrap();
+    let mut decision = boxed_decision(blob);
     decision.set_float_check(true);
     let mut inbox = Box::new(ReplayInbox::new());
     let mut out = String::new();
@@ -93,7 +102,7 @@ fn stage_by_stage_replay_equals_decision_tick() {
     let records: Vec<Record> = text.lines().map(|l| Record::parse(l).unwrap()).collect();
     assert_eq!(records.len(), 4);
 
-    let mut reference = Decision::from_blob(ObuConfig::PAPER, &blob).unwrap();
+    let mut reference = boxed_decision(&blob);
     reference.set_float_check(true);
     let mut inbox = Box::new(ReplayInbox::new());
     let mut outcomes = Vec::new();
