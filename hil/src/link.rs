@@ -203,18 +203,7 @@ impl ObuLink {
     }
 
     /// Send `datagrams` in order, one each, in as few system calls as it allows (`sendmmsg`).
-    pub fn send_all(&self, datagrams: &[Vec<u8>]) -> Result<(), LinkError> {
-        for chunk in datagrams.chunks(udp::RECV_BATCH) {
-            let mut refs: [&[u8]; udp::RECV_BATCH] = [&[]; udp::RECV_BATCH];
-            for (r, d) in refs.iter_mut().zip(chunk) {
-                *r = d;
-            }
-            self.send_refs(refs.get(..chunk.len()).unwrap_or(&[]))?;
-        }
-        Ok(())
-    }
-
-    fn send_refs(&self, datagrams: &[&[u8]]) -> Result<(), LinkError> {
+    pub fn send_all<D: AsRef<[u8]>>(&self, datagrams: &[D]) -> Result<(), LinkError> {
         udp::send_batch(&self.socket, datagrams, None).map_err(|e| self.io(e))
     }
 
@@ -234,7 +223,7 @@ impl ObuLink {
             if let Some(r) = refs.get_mut(chunk.len()) {
                 *r = ping.get(..ping_len).unwrap_or(&[]);
             }
-            self.send_refs(refs.get(..=chunk.len()).unwrap_or(&[]))?;
+            self.send_all(refs.get(..=chunk.len()).unwrap_or(&[]))?;
             self.await_pong(nonce, &mut replies)?;
             match chunks.next() {
                 Some(c) => chunk = c,

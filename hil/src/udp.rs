@@ -166,9 +166,9 @@ impl RecvBatch {
 /// Send `datagrams` in order on `socket`, one datagram each, to `to` (`None`: the connected
 /// peer), in as few calls as the system allows. A datagram refused with "connection refused"
 /// (an ICMP error from an earlier send) is reported as such, with the ones before it sent.
-pub fn send_batch(
+pub fn send_batch<D: AsRef<[u8]>>(
     socket: &UdpSocket,
-    datagrams: &[&[u8]],
+    datagrams: &[D],
     to: Option<SocketAddr>,
 ) -> io::Result<()> {
     let mut rest = datagrams;
@@ -489,9 +489,9 @@ mod sys {
     }
 
     /// Send up to [`RECV_BATCH`] of `datagrams` in one `sendmmsg`; returns how many went.
-    pub(super) fn send_batch(
+    pub(super) fn send_batch<D: AsRef<[u8]>>(
         socket: &UdpSocket,
-        datagrams: &[&[u8]],
+        datagrams: &[D],
         to: Option<SocketAddr>,
     ) -> io::Result<usize> {
         const MAX: usize = RECV_BATCH;
@@ -516,6 +516,7 @@ mod sys {
             .take(n)
         {
             // The kernel only reads from a send's buffers.
+            let d = d.as_ref();
             v.iov_base = d.as_ptr().cast_mut().cast();
             v.iov_len = d.len();
             h.msg_hdr.msg_name = name_ptr;
@@ -641,12 +642,12 @@ mod sys {
         result.map(|()| n)
     }
 
-    pub(super) fn send_batch(
+    pub(super) fn send_batch<D: AsRef<[u8]>>(
         socket: &UdpSocket,
-        datagrams: &[&[u8]],
+        datagrams: &[D],
         to: Option<SocketAddr>,
     ) -> io::Result<usize> {
-        let Some(d) = datagrams.first() else {
+        let Some(d) = datagrams.first().map(AsRef::as_ref) else {
             return Ok(0);
         };
         match to {

@@ -263,16 +263,7 @@ impl<'a> Reply<'a> {
 
     /// A length-prefixed UTF-8 string.
     pub fn string(&mut self, what: &str) -> Result<String, SumoError> {
-        let at = self.pos;
-        let n = self.i32(what)?;
-        let n = usize::try_from(n)
-            .map_err(|_| self.malformed(format!("negative length {n} of {what}")))?;
-        let b = self.take(n, what)?;
-        String::from_utf8(b.to_vec()).map_err(|_| SumoError::Malformed {
-            command: command_name(self.command).to_string(),
-            offset: at,
-            detail: format!("{what} is not UTF-8"),
-        })
+        self.str(what).map(str::to_owned)
     }
 
     /// A length-prefixed UTF-8 string, borrowed from the reply.
