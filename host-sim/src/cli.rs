@@ -202,7 +202,9 @@ pub enum BenchCommand {
     /// Simulated seconds per wall second of one run (release build recommended), with the
     /// machine it ran on. Defaults: town02, 200 vehicles, periodic, 160 s. With `--traffic sumo
     /// --net NET [--routes R]`: SUMO alone on the same routes (generated ones without --routes),
-    /// then the co-simulation, back to back, and the ratio of their wall times.
+    /// then SUMO answering the co-simulation's TraCI subscriptions with nothing else done (the
+    /// least a co-simulation can take), then the co-simulation, back to back, and the ratios of
+    /// their wall times.
     Sim {
         /// The run's keys.
         #[command(flatten)]
@@ -452,9 +454,10 @@ fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
 
 /// `civs bench sim --traffic sumo`: SUMO alone on the run's routes (the trips the run would
 /// generate, written to a temporary file, without `--routes`), then the co-simulation on the same
-/// routes, and the ratio of their wall times. Each is timed whole: SUMO's start, loading the
-/// network and routes, every step; for the co-simulation also reading the network and the
-/// occluders, and SUMO's close.
+/// routes, and the ratio of their wall times. Between the two, SUMO over TraCI: the
+/// co-simulation's traffic alone ([`traci_alone`]), its floor. Each is timed whole: SUMO's start,
+/// loading the network and routes, every step; for the other two also reading the network and
+/// placing the occluders, and SUMO's close.
 fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
     use crate::sumo::{find_sumo, net::read_roads, trips::write_random_trips};
     let net = config
@@ -536,6 +539,7 @@ fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
             tail.into_iter().rev().collect::<Vec<_>>().join("\n")
         );
     }
+    let traci = traci_alone(&cosim)?;
     let started = std::time::Instant::now();
     let world = sim::build_world(&cosim)?;
     let result = sim::run_in_world(&cosim, &world.map, world.traffic, &mut |_, _| {})?;
@@ -549,9 +553,11 @@ fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
     let users = r.road_users;
     print_out(&format!(
         "civs bench sim --traffic sumo: {} ({} connected cars, {} others), {}, {} s at 0.1 s steps\n\
-         SUMO alone:    {alone:.3} s wall  ({} {})\n\
-         co-simulation: {together:.3} s wall  ({:.1}× real time; civs simulate --traffic sumo on the same routes)\n\
-         ratio: {:.2}× SUMO alone\n\
+         SUMO alone:      {alone:.3} s wall  ({} {})\n\
+         SUMO over TraCI: {traci:.3} s wall  ({:.2}× SUMO alone: SUMO answering the co-simulation's subscriptions, \
+         nothing else done; the least the co-simulation can take)\n\
+         co-simulation:   {together:.3} s wall  ({:.1}× real time; civs simulate --traffic sumo on the same routes)\n\
+         ratio: {:.2}× SUMO alone, {:.2}× SUMO over TraCI\n\
          machine: {}; {build}; rayon threads: {}\n\
          co-simulation stages (wall s, overlapping): waiting for SUMO {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}\n",
         net.display(),
@@ -561,8 +567,10 @@ fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
         r.sim_seconds,
         install.sumo.display(),
         args.join(" "),
+        traci / alone.max(1e-9),
         r.sim_seconds / together.max(1e-9),
         together / alone.max(1e-9),
+        together / traci.max(1e-9),
         machine_description(),
         rayon::current_num_threads(),
         result.stages.traffic.as_secs_f64(),
@@ -571,6 +579,26 @@ fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
         result.stages.channel.as_secs_f64(),
         result.stages.metrics.as_secs_f64(),
     ))
+}
+
+/// The co-simulation's traffic alone: SUMO started as the run starts it, with the run's
+/// subscriptions, stepped through the run's ticks by the reader thread, each tick's road users
+/// taken and dropped, then closed. Wall seconds, timed whole as the co-simulation is (from
+/// reading the network to SUMO's close). SUMO computes and sends the same state as in the
+/// co-simulation, so this is the least the co-simulation can take, whatever civs does per tick.
+fn traci_alone(cosim: &RunConfig) -> anyhow::Result<f64> {
+    let started = std::time::Instant::now();
+    let mut world = sim::build_world(cosim)?;
+    for _ in 0..cosim.ticks() {
+        match world.traffic.step(crate::TICK_S as f32) {
+            Ok(_) => {}
+            Err(crate::world::TrafficError::Ended { .. }) => break,
+            Err(e) => return Err(e).context("SUMO over TraCI failed"),
+        }
+    }
+    world.traffic.finish();
+    drop(world);
+    Ok(started.elapsed().as_secs_f64())
 }
 
 /// Writes `text` to standard output; a closed pipe (`civs bench sim | head -1`) ends the output

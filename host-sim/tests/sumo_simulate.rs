@@ -552,14 +552,27 @@ fn bench_sim_times_sumo_alone_and_the_co_simulation_on_the_same_routes() {
             .parse()
             .unwrap_or_else(|_| panic!("{line}"))
     };
-    let (alone, together, ratio) = (
+    let (alone, traci, together, ratio) = (
         seconds("SUMO alone:"),
+        seconds("SUMO over TraCI:"),
         seconds("co-simulation:"),
         seconds("ratio:"),
     );
-    assert!(alone > 0.0 && together > 0.0, "{text}");
+    assert!(alone > 0.0 && traci > 0.0 && together > 0.0, "{text}");
     assert!(
         (ratio - together / alone).abs() < 0.02 * ratio + 0.01,
+        "{text}"
+    );
+    // The second ratio is against SUMO over TraCI.
+    let second: f64 = text
+        .lines()
+        .find(|l| l.starts_with("ratio:"))
+        .and_then(|l| l.split(", ").nth(1))
+        .and_then(|r| r.split('×').next())
+        .and_then(|r| r.parse().ok())
+        .unwrap_or_else(|| panic!("no second ratio in {text}"));
+    assert!(
+        (second - together / traci).abs() < 0.02 * second + 0.01,
         "{text}"
     );
     // SUMO alone ran on the generated trips, written to a temporary file, since removed.
