@@ -508,6 +508,8 @@ fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
         args.extend(["--ignore-route-errors".into(), "true".into()]);
     }
     args.extend(config.sumo_args.iter().cloned());
+    // (Children reaped before, such as the Python that `find_sumo` may ask, are not SUMO.)
+    let cpu_before = reaped_children_cpu();
     let started = std::time::Instant::now();
     let mut command = std::process::Command::new(&install.sumo);
     command
@@ -539,11 +541,26 @@ fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
             tail.into_iter().rev().collect::<Vec<_>>().join("\n")
         );
     }
+    let cpu_alone = reaped_children_cpu();
     let traci = traci_alone(&cosim)?;
+    let cpu_traci = reaped_children_cpu();
     let started = std::time::Instant::now();
     let world = sim::build_world(&cosim)?;
     let result = sim::run_in_world(&cosim, &world.map, world.traffic, &mut |_, _| {})?;
     let together = started.elapsed().as_secs_f64();
+    let cpu_together = reaped_children_cpu();
+    // SUMO's own CPU time in each of the three (each SUMO is reaped before the next starts).
+    let sumo_cpu = match (cpu_before, cpu_alone, cpu_traci, cpu_together) {
+        (Some(b), Some(a), Some(t), Some(c)) => format!(
+            "SUMO's own CPU: alone {:.3} s, over TraCI {:.3} s ({:.2}×), in the co-simulation {:.3} s ({:.2}×)\n",
+            a - b,
+            t - a,
+            (t - a) / (a - b).max(1e-9),
+            c - t,
+            (c - t) / (a - b).max(1e-9),
+        ),
+        _ => String::new(),
+    };
     let r = &result.report;
     let build = if cfg!(debug_assertions) {
         "debug build (use --release)"
@@ -558,6 +575,7 @@ fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
          nothing else done; the least the co-simulation can take)\n\
          co-simulation:   {together:.3} s wall  ({:.1}× real time; civs simulate --traffic sumo on the same routes)\n\
          ratio: {:.2}× SUMO alone, {:.2}× SUMO over TraCI\n\
+         {sumo_cpu}\
          machine: {}; {build}; rayon threads: {}\n\
          co-simulation stages (wall s, overlapping): waiting for SUMO {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}\n",
         net.display(),
@@ -599,6 +617,25 @@ fn traci_alone(cosim: &RunConfig) -> anyhow::Result<f64> {
     world.traffic.finish();
     drop(world);
     Ok(started.elapsed().as_secs_f64())
+}
+
+/// The user and system CPU seconds of this process's children that have been reaped so far
+/// (`getrusage(RUSAGE_CHILDREN)`); `None` where that is not available.
+fn reaped_children_cpu() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        // SAFETY: `getrusage` only writes the `rusage` it is given, which lives on this stack.
+        let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+        if unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) } != 0 {
+            return None;
+        }
+        let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+        Some(seconds(usage.ru_utime) + seconds(usage.ru_stime))
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
 }
 
 /// Writes `text` to standard output; a closed pipe (`civs bench sim | head -1`) ends the output

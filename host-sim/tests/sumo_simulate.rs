@@ -575,6 +575,9 @@ fn bench_sim_times_sumo_alone_and_the_co_simulation_on_the_same_routes() {
         (second - together / traci).abs() < 0.02 * second + 0.01,
         "{text}"
     );
+    // SUMO's own CPU time in each, from the children this process reaped: SUMO alone did some.
+    let cpu_alone = seconds("SUMO's own CPU: alone");
+    assert!(cpu_alone > 0.0, "{text}");
     // SUMO alone ran on the generated trips, written to a temporary file, since removed.
     assert!(
         text.contains("civs-trips.rou.xml") && text.contains("--end 3"),
