@@ -1,7 +1,7 @@
 //! The `civs` command: `simulate`, `bench sim` and `plot`.
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
@@ -209,6 +209,10 @@ pub enum BenchCommand {
         /// The run's keys.
         #[command(flatten)]
         run: RunArgs,
+        /// With --traffic sumo and no --routes: also write the routes generated for the run to
+        /// FILE, to run SUMO (or `scripts/sumo-traci-cost.py`) on the very same traffic.
+        #[arg(long, value_name = "FILE", conflicts_with = "routes")]
+        save_routes: Option<PathBuf>,
     },
     /// UDP round trips host ↔ one civs-obu (loopback, or --connect across a veth pair):
     /// p50/p99/p99.9 and decisions per second.
@@ -301,8 +305,8 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate(&args),
         Command::Bench {
-            what: BenchCommand::Sim { run },
-        } => bench_sim(&run),
+            what: BenchCommand::Sim { run, save_routes },
+        } => bench_sim(&run, save_routes.as_deref()),
         Command::Bench {
             what: BenchCommand::Udp(args),
         } => crate::hil::bench::main(&args),
@@ -417,10 +421,13 @@ pub fn machine_description() -> String {
     format!("{cores} cores available, {model}")
 }
 
-fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
+fn bench_sim(run: &RunArgs, save_routes: Option<&Path>) -> anyhow::Result<()> {
     let config = run.resolve()?;
     if config.traffic == TrafficKind::Sumo {
-        return bench_sumo(&config);
+        return bench_sumo(&config, save_routes);
+    }
+    if save_routes.is_some() {
+        anyhow::bail!("--save-routes needs --traffic sumo (only a SUMO run generates routes)");
     }
     let result = sim::run(&config, &mut |_, _| {})?;
     let r = &result.report;
@@ -458,7 +465,7 @@ fn bench_sim(run: &RunArgs) -> anyhow::Result<()> {
 /// co-simulation's traffic alone ([`traci_alone`]), its floor. Each is timed whole: SUMO's start,
 /// loading the network and routes, every step; for the other two also reading the network and
 /// placing the occluders, and SUMO's close.
-fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
+fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>) -> anyhow::Result<()> {
     use crate::sumo::{find_sumo, net::read_roads, trips::write_random_trips};
     let net = config
         .net
@@ -482,6 +489,11 @@ fn bench_sumo(config: &RunConfig) -> anyhow::Result<()> {
             }
             let file = dir.join("civs-trips.rou.xml");
             write_random_trips(&info, &spec, config.seed, &file)?;
+            if let Some(to) = save_routes {
+                std::fs::copy(&file, to).with_context(|| {
+                    format!("cannot write the generated routes to {}", to.display())
+                })?;
+            }
             // As the run would pass it for its own generated trips.
             cosim
                 .sumo_args

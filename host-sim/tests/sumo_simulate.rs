@@ -521,6 +521,7 @@ fn bench_sim_times_sumo_alone_and_the_co_simulation_on_the_same_routes() {
     let dir = tempfile::tempdir().unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let net = sumo_common::grid_net(&install, dir.path());
+    let saved = dir.path().join("saved.rou.xml");
     let out = Command::new(env!("CARGO_BIN_EXE_civs"))
         .args([
             "bench",
@@ -534,6 +535,8 @@ fn bench_sim_times_sumo_alone_and_the_co_simulation_on_the_same_routes() {
         ])
         .arg("--net")
         .arg(&net)
+        .arg("--save-routes")
+        .arg(&saved)
         .env("TMPDIR", tmp.path())
         .output()
         .unwrap();
@@ -584,4 +587,11 @@ fn bench_sim_times_sumo_alone_and_the_co_simulation_on_the_same_routes() {
         "{text}"
     );
     assert_no_leftovers(tmp.path());
+    // --save-routes kept a copy of those trips: the ten connected cars asked for.
+    let routes = std::fs::read_to_string(&saved).unwrap();
+    assert_eq!(
+        routes.matches("<trip id=\"connected").count(),
+        10,
+        "{routes}"
+    );
 }
