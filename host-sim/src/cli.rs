@@ -202,9 +202,9 @@ pub enum BenchCommand {
     /// Simulated seconds per wall second of one run (release build recommended), with the
     /// machine it ran on. Defaults: town02, 200 vehicles, periodic, 160 s. With `--traffic sumo
     /// --net NET [--routes R]`: SUMO alone on the same routes (generated ones without --routes),
-    /// then SUMO answering the co-simulation's TraCI subscriptions with nothing else done (the
-    /// least a co-simulation can take), then the co-simulation, back to back, and the ratios of
-    /// their wall times.
+    /// then SUMO answering the co-simulation's TraCI subscriptions while civs only reads them (the
+    /// least a co-simulation can take), then the co-simulation, back to back (`--rounds N` times,
+    /// in turn), the ratios of their wall times and SUMO's own CPU time in each.
     Sim {
         /// The run's keys.
         #[command(flatten)]
@@ -213,6 +213,10 @@ pub enum BenchCommand {
         /// FILE, to run SUMO (or `scripts/sumo-traci-cost.py`) on the very same traffic.
         #[arg(long, value_name = "FILE", conflicts_with = "routes")]
         save_routes: Option<PathBuf>,
+        /// With --traffic sumo: rounds of the three runs in turn; medians and ranges are printed
+        /// (on a shared machine a single round's ratios can be off by half).
+        #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
+        rounds: u32,
     },
     /// UDP round trips host ↔ one civs-obu (loopback, or --connect across a veth pair):
     /// p50/p99/p99.9 and decisions per second.
@@ -305,8 +309,13 @@ pub fn main(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate(&args),
         Command::Bench {
-            what: BenchCommand::Sim { run, save_routes },
-        } => bench_sim(&run, save_routes.as_deref()),
+            what:
+                BenchCommand::Sim {
+                    run,
+                    save_routes,
+                    rounds,
+                },
+        } => bench_sim(&run, save_routes.as_deref(), rounds),
         Command::Bench {
             what: BenchCommand::Udp(args),
         } => crate::hil::bench::main(&args),
@@ -421,13 +430,18 @@ pub fn machine_description() -> String {
     format!("{cores} cores available, {model}")
 }
 
-fn bench_sim(run: &RunArgs, save_routes: Option<&Path>) -> anyhow::Result<()> {
+fn bench_sim(run: &RunArgs, save_routes: Option<&Path>, rounds: u32) -> anyhow::Result<()> {
     let config = run.resolve()?;
     if config.traffic == TrafficKind::Sumo {
-        return bench_sumo(&config, save_routes);
+        return bench_sumo(&config, save_routes, rounds);
     }
     if save_routes.is_some() {
         anyhow::bail!("--save-routes needs --traffic sumo (only a SUMO run generates routes)");
+    }
+    if rounds != 1 {
+        anyhow::bail!(
+            "--rounds needs --traffic sumo (run `civs bench sim` again for another round)"
+        );
     }
     let result = sim::run(&config, &mut |_, _| {})?;
     let r = &result.report;
@@ -459,13 +473,14 @@ fn bench_sim(run: &RunArgs, save_routes: Option<&Path>) -> anyhow::Result<()> {
     ))
 }
 
-/// `civs bench sim --traffic sumo`: SUMO alone on the run's routes (the trips the run would
-/// generate, written to a temporary file, without `--routes`), then the co-simulation on the same
-/// routes, and the ratio of their wall times. Between the two, SUMO over TraCI: the
-/// co-simulation's traffic alone ([`traci_alone`]), its floor. Each is timed whole: SUMO's start,
-/// loading the network and routes, every step; for the other two also reading the network and
-/// placing the occluders, and SUMO's close.
-fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>) -> anyhow::Result<()> {
+/// `civs bench sim --traffic sumo`: on the run's routes (the trips the run would generate,
+/// written to a temporary file, without `--routes`), `rounds` rounds of three runs in turn: SUMO
+/// alone, SUMO over TraCI (the co-simulation's traffic alone, [`traci_alone`]: its floor) and the
+/// co-simulation; their wall times, the co-simulation's ratios to the other two (medians of the
+/// rounds' own ratios, so that each compares runs made minutes apart at most), and SUMO's own CPU
+/// time in each. Each run is timed whole: SUMO's start, loading the network and routes, every
+/// step; for the other two also reading the network and placing the occluders, and SUMO's close.
+fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>, rounds: u32) -> anyhow::Result<()> {
     use crate::sumo::{find_sumo, net::read_roads, trips::write_random_trips};
     let net = config
         .net
@@ -475,7 +490,18 @@ fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>) -> anyhow::Result<
     let leftovers = crate::sumo::cleanup::Leftovers::new();
     let mut cosim = config.clone();
     let (routes, generated) = match &config.routes {
-        Some(r) => (r.clone(), false),
+        Some(r) => {
+            if save_routes.is_some() {
+                // (`--routes` on the command line is refused by clap; this is `routes` from
+                // `--config`.)
+                anyhow::bail!(
+                    "--save-routes writes generated routes, and this run has its own ({}): drop \
+                     one of the two",
+                    r.display()
+                );
+            }
+            (r.clone(), false)
+        }
         None => {
             let dir = std::env::temp_dir().join(format!("civs-bench-{}", std::process::id()));
             leftovers
@@ -520,59 +546,15 @@ fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>) -> anyhow::Result<
         args.extend(["--ignore-route-errors".into(), "true".into()]);
     }
     args.extend(config.sumo_args.iter().cloned());
-    // (Children reaped before, such as the Python that `find_sumo` may ask, are not SUMO.)
-    let cpu_before = reaped_children_cpu();
-    let started = std::time::Instant::now();
-    let mut command = std::process::Command::new(&install.sumo);
-    command
-        .args(&args)
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped());
-    let mut pipe = None;
-    // Registered, so that a signal meanwhile kills and reaps it.
-    let child = leftovers
-        .spawn(|| {
-            let mut child = command.spawn()?;
-            pipe = child.stderr.take();
-            Ok::<_, std::io::Error>(child)
-        })
-        .with_context(|| format!("cannot start {}", install.sumo.display()))?;
-    let mut stderr = String::new();
-    if let Some(mut p) = pipe {
-        use std::io::Read;
-        let _ = p.read_to_string(&mut stderr);
+
+    let mut samples = Vec::with_capacity(rounds as usize);
+    let mut last = None;
+    for _ in 0..rounds {
+        let (sample, result) = bench_round(&install, &args, &cosim, &leftovers)?;
+        samples.push(sample);
+        last = Some(result);
     }
-    let status = child.wait_polling();
-    let alone = started.elapsed().as_secs_f64();
-    if !status.is_some_and(|s| s.success()) {
-        let tail: Vec<&str> = stderr.lines().rev().take(20).collect();
-        anyhow::bail!(
-            "SUMO alone failed ({}): {}",
-            status.map_or("no exit status".into(), |s| s.to_string()),
-            tail.into_iter().rev().collect::<Vec<_>>().join("\n")
-        );
-    }
-    let cpu_alone = reaped_children_cpu();
-    let traci = traci_alone(&cosim)?;
-    let cpu_traci = reaped_children_cpu();
-    let started = std::time::Instant::now();
-    let world = sim::build_world(&cosim)?;
-    let result = sim::run_in_world(&cosim, &world.map, world.traffic, &mut |_, _| {})?;
-    let together = started.elapsed().as_secs_f64();
-    let cpu_together = reaped_children_cpu();
-    // SUMO's own CPU time in each of the three (each SUMO is reaped before the next starts).
-    let sumo_cpu = match (cpu_before, cpu_alone, cpu_traci, cpu_together) {
-        (Some(b), Some(a), Some(t), Some(c)) => format!(
-            "SUMO's own CPU: alone {:.3} s, over TraCI {:.3} s ({:.2}×), in the co-simulation {:.3} s ({:.2}×)\n",
-            a - b,
-            t - a,
-            (t - a) / (a - b).max(1e-9),
-            c - t,
-            (c - t) / (a - b).max(1e-9),
-        ),
-        _ => String::new(),
-    };
+    let result = last.context("--rounds must be at least 1")?;
     let r = &result.report;
     let build = if cfg!(debug_assertions) {
         "debug build (use --release)"
@@ -580,27 +562,64 @@ fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>) -> anyhow::Result<
         "release build"
     };
     let users = r.road_users;
+    // The median of one figure of the rounds with its unit and, over several rounds, its range.
+    let figure = |f: &dyn Fn(&RoundSample) -> f64, digits: usize, unit: &str| {
+        let mut v: Vec<f64> = samples.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        let median = v[v.len() / 2] * 0.5 + v[(v.len() - 1) / 2] * 0.5;
+        match (v.first(), v.last()) {
+            (Some(lo), Some(hi)) if v.len() > 1 => {
+                format!("{median:.digits$}{unit} ({lo:.digits$}–{hi:.digits$}{unit})")
+            }
+            _ => format!("{median:.digits$}{unit}"),
+        }
+    };
+    let rounds_note = if rounds == 1 {
+        String::new()
+    } else {
+        format!("; medians of {rounds} rounds of the three in turn, ratios within each round")
+    };
+    let sumo_home = match (&install.home, std::env::var_os("SUMO_HOME")) {
+        (Some(home), None) => format!("SUMO_HOME={} ", home.display()),
+        _ => String::new(),
+    };
+    let sumo_cpu = if samples.iter().all(|s| s.cpu.is_some()) {
+        let cpu = |i: usize| move |s: &RoundSample| s.cpu.map_or(0.0, |c| c[i]);
+        let times = |i: usize| move |s: &RoundSample| s.cpu.map_or(0.0, |c| c[i] / c[0].max(1e-9));
+        format!(
+            "SUMO's own CPU: alone {}; over TraCI {} = {}; in the co-simulation {} = {}\n",
+            figure(&cpu(0), 3, " s"),
+            figure(&cpu(1), 3, " s"),
+            figure(&times(1), 2, "×"),
+            figure(&cpu(2), 3, " s"),
+            figure(&times(2), 2, "×"),
+        )
+    } else {
+        String::new()
+    };
     print_out(&format!(
-        "civs bench sim --traffic sumo: {} ({} connected cars, {} others), {}, {} s at 0.1 s steps\n\
-         SUMO alone:      {alone:.3} s wall  ({} {})\n\
-         SUMO over TraCI: {traci:.3} s wall  ({:.2}× SUMO alone: SUMO answering the co-simulation's subscriptions, \
-         nothing else done; the least the co-simulation can take)\n\
-         co-simulation:   {together:.3} s wall  ({:.1}× real time; civs simulate --traffic sumo on the same routes)\n\
-         ratio: {:.2}× SUMO alone, {:.2}× SUMO over TraCI\n\
+        "civs bench sim --traffic sumo: {} ({} connected cars, {} others), {}, {} s at 0.1 s steps{rounds_note}\n\
+         SUMO alone:      {} wall  ({sumo_home}{} {})\n\
+         SUMO over TraCI: {} wall  ({} SUMO alone: SUMO answering the co-simulation's \
+         subscriptions while civs only reads the network and the replies; the least the co-simulation can take)\n\
+         co-simulation:   {} wall  (civs simulate --traffic sumo on the same routes)\n\
+         ratio: {} SUMO alone, {} SUMO over TraCI\n\
          {sumo_cpu}\
          machine: {}; {build}; rayon threads: {}\n\
-         co-simulation stages (wall s, overlapping): waiting for SUMO {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}\n",
+         co-simulation stages of the last round (wall s, overlapping): waiting for SUMO {:.3}, sensing {:.3}, protocols {:.3}, channel {:.3}, metrics {:.3}\n",
         net.display(),
         users.connected_cars,
         users.cars + users.buses + users.trucks + users.bicycles + users.pedestrians,
         r.protocol,
         r.sim_seconds,
+        figure(&|s| s.alone, 3, " s"),
         install.sumo.display(),
         args.join(" "),
-        traci / alone.max(1e-9),
-        r.sim_seconds / together.max(1e-9),
-        together / alone.max(1e-9),
-        together / traci.max(1e-9),
+        figure(&|s| s.traci, 3, " s"),
+        figure(&|s| s.traci / s.alone.max(1e-9), 2, "×"),
+        figure(&|s| s.together, 3, " s"),
+        figure(&|s| s.together / s.alone.max(1e-9), 2, "×"),
+        figure(&|s| s.together / s.traci.max(1e-9), 2, "×"),
         machine_description(),
         rayon::current_num_threads(),
         result.stages.traffic.as_secs_f64(),
@@ -611,18 +630,81 @@ fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>) -> anyhow::Result<
     ))
 }
 
+/// One round of `civs bench sim --traffic sumo`: wall seconds of SUMO alone, SUMO over TraCI and
+/// the co-simulation, and SUMO's own CPU seconds in each (where the OS reports it).
+struct RoundSample {
+    alone: f64,
+    traci: f64,
+    together: f64,
+    cpu: Option<[f64; 3]>,
+}
+
+/// Runs one round (see [`bench_sumo`]) and returns it with the co-simulation's result. SUMO
+/// alone is started as the co-simulation starts SUMO (the same environment: with `SUMO_HOME` set,
+/// SUMO validates its XML inputs, which costs it time), each SUMO is reaped before the next
+/// starts, so the CPU time of the children reaped in between is that SUMO's.
+fn bench_round(
+    install: &crate::sumo::SumoInstall,
+    args: &[String],
+    cosim: &RunConfig,
+    leftovers: &crate::sumo::cleanup::Leftovers,
+) -> anyhow::Result<(RoundSample, sim::RunResult)> {
+    let cpu_before = reaped_children_cpu();
+    let started = std::time::Instant::now();
+    let (child, stderr) = crate::sumo::spawn_sumo(install, args, None, leftovers)
+        .context("cannot start SUMO alone")?;
+    let status = child.wait_polling();
+    let alone = started.elapsed().as_secs_f64();
+    if !status.is_some_and(|s| s.success()) {
+        stderr.wait_closed();
+        anyhow::bail!(
+            "SUMO alone failed ({}); last lines of its stderr:\n{}",
+            status.map_or("no exit status".into(), |s| s.to_string()),
+            stderr.text()
+        );
+    }
+    let cpu_alone = reaped_children_cpu();
+    let traci = traci_alone(cosim)?;
+    let cpu_traci = reaped_children_cpu();
+    let started = std::time::Instant::now();
+    let world = sim::build_world(cosim)?;
+    let result = sim::run_in_world(cosim, &world.map, world.traffic, &mut |_, _| {})?;
+    let together = started.elapsed().as_secs_f64();
+    let cpu_together = reaped_children_cpu();
+    let cpu = match (cpu_before, cpu_alone, cpu_traci, cpu_together) {
+        (Some(b), Some(a), Some(t), Some(c)) => Some([a - b, t - a, c - t]),
+        _ => None,
+    };
+    Ok((
+        RoundSample {
+            alone,
+            traci,
+            together,
+            cpu,
+        },
+        result,
+    ))
+}
+
 /// The co-simulation's traffic alone: SUMO started as the run starts it, with the run's
 /// subscriptions, stepped through the run's ticks by the reader thread, each tick's road users
 /// taken and dropped, then closed. Wall seconds, timed whole as the co-simulation is (from
-/// reading the network to SUMO's close). SUMO computes and sends the same state as in the
-/// co-simulation, so this is the least the co-simulation can take, whatever civs does per tick.
+/// reading the network and placing its occluders to SUMO's close). SUMO computes and sends the
+/// same state as in the co-simulation and civs does only what it must to receive it, so this is
+/// the least the co-simulation can take, whatever civs does per tick.
 fn traci_alone(cosim: &RunConfig) -> anyhow::Result<f64> {
     let started = std::time::Instant::now();
-    let mut world = sim::build_world(cosim)?;
-    for _ in 0..cosim.ticks() {
+    let mut world = sim::build_world(cosim).context("SUMO over TraCI")?;
+    for tick in 0..cosim.ticks() {
         match world.traffic.step(crate::TICK_S as f32) {
             Ok(_) => {}
-            Err(crate::world::TrafficError::Ended { .. }) => break,
+            Err(crate::world::TrafficError::Ended { .. }) => {
+                eprintln!(
+                    "note: SUMO over TraCI: the traffic ended after {tick} of {} ticks",
+                    cosim.ticks()
+                );
+                break;
+            }
             Err(e) => return Err(e).context("SUMO over TraCI failed"),
         }
     }

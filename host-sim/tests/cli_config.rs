@@ -287,3 +287,26 @@ fn a_reader_that_stops_early_ends_the_output_without_a_panic() {
     assert!(out.status.success(), "{:?}: {stderr}", out.status);
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn bench_sim_refuses_the_sumo_only_flags_without_sumo_traffic() {
+    // Checked before anything runs: no simulation starts.
+    let (ok, _, stderr) = civs(&[
+        "bench",
+        "sim",
+        "--save-routes",
+        "/tmp/never-written.rou.xml",
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("--save-routes needs --traffic sumo"),
+        "{stderr}"
+    );
+    assert!(!Path::new("/tmp/never-written.rou.xml").exists());
+    let (ok, _, stderr) = civs(&["bench", "sim", "--rounds", "3"]);
+    assert!(!ok);
+    assert!(stderr.contains("--rounds needs --traffic sumo"), "{stderr}");
+    let (ok, _, stderr) = civs(&["bench", "sim", "--rounds", "0"]);
+    assert!(!ok);
+    assert!(stderr.contains("--rounds"), "{stderr}");
+}

@@ -578,9 +578,25 @@ fn bench_sim_times_sumo_alone_and_the_co_simulation_on_the_same_routes() {
         (second - together / traci).abs() < 0.02 * second + 0.01,
         "{text}"
     );
-    // SUMO's own CPU time in each, from the children this process reaped: SUMO alone did some.
-    let cpu_alone = seconds("SUMO's own CPU: alone");
-    assert!(cpu_alone > 0.0, "{text}");
+    // SUMO's own CPU time in each, from the children this process reaped: each SUMO did some
+    // (a SUMO not yet reaped when its phase is read would show 0).
+    let cpu = |label: &str| -> f64 {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("SUMO's own CPU:"))
+            .unwrap_or_else(|| panic!("no SUMO CPU line in {text}"));
+        let at = line
+            .find(label)
+            .unwrap_or_else(|| panic!("no `{label}` in {line}"));
+        line[at + label.len()..]
+            .split_whitespace()
+            .next()
+            .and_then(|x| x.parse().ok())
+            .unwrap_or_else(|| panic!("{line}"))
+    };
+    for label in ["alone", "over TraCI", "in the co-simulation"] {
+        assert!(cpu(label) > 0.0, "{label}: {text}");
+    }
     // SUMO alone ran on the generated trips, written to a temporary file, since removed.
     assert!(
         text.contains("civs-trips.rou.xml") && text.contains("--end 3"),
@@ -594,4 +610,37 @@ fn bench_sim_times_sumo_alone_and_the_co_simulation_on_the_same_routes() {
         10,
         "{routes}"
     );
+}
+
+#[test]
+fn bench_sim_refuses_save_routes_when_the_config_brings_its_own_routes() {
+    let install = sumo_common::require_sumo();
+    let dir = tempfile::tempdir().unwrap();
+    let net = sumo_common::grid_net(&install, dir.path());
+    let config = dir.path().join("run.toml");
+    let routes = dir.path().join("mine.rou.xml");
+    std::fs::write(&routes, "<routes/>\n").unwrap();
+    std::fs::write(
+        &config,
+        format!("routes = {:?}\n", routes.display().to_string()),
+    )
+    .unwrap();
+    let saved = dir.path().join("saved.rou.xml");
+    let out = Command::new(env!("CARGO_BIN_EXE_civs"))
+        .args(["bench", "sim", "--traffic", "sumo", "--duration", "1"])
+        .arg("--net")
+        .arg(&net)
+        .arg("--config")
+        .arg(&config)
+        .arg("--save-routes")
+        .arg(&saved)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("--save-routes writes generated routes") && stderr.contains("mine.rou.xml"),
+        "{stderr}"
+    );
+    assert!(!saved.exists());
 }

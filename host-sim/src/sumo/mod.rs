@@ -65,4 +65,6 @@ pub use error::SumoError;
 pub use fcd::{FcdOptions, FcdTraffic};
 pub use install::{find_sumo, SumoInstall};
 pub use net::read_net;
+/// SUMO started as the co-simulation starts it (environment, stderr drained), for `civs bench`.
+pub(crate) use process::spawn as spawn_sumo;
 pub use trips::TripSpec;
