@@ -3,9 +3,10 @@
 
 Runs SUMO on NET and ROUTES (60 s at 0.1 s steps) once per variant, the variants in turn,
 REPEATS rounds, and prints each variant's CPU time of the SUMO process (user + system, read from
-/proc when the last step is done) as median and range, beside SUMO run without TraCI:
+/proc when the last step is done; 10 ms resolution) as median and range, and its ratio to SUMO
+run without TraCI in the same round:
 
-  alone        sumo without --remote-port (its whole process, from the shell's rusage)
+  alone        sumo without --remote-port (its whole process with its close, from rusage)
   steps        TraCI, simulationStep only, nothing subscribed
   position     one edge-context subscription of every vehicle's position
   vehicles     the same with position, angle, speed, acceleration (what civs reads of vehicles)
@@ -101,12 +102,13 @@ def main():
     for _ in range(repeats):
         for v in VARIANTS:
             seconds[v].append(alone(net, routes) if v == "alone" else over_traci(net, routes, v))
-    base = statistics.median(seconds["alone"])
-    print(f"SUMO's CPU time, {STEPS} steps, median (range) of {repeats} rounds, variants in turn")
+    print(f"SUMO's CPU time, {STEPS} steps, median (range) of {repeats} rounds, variants in turn;")
+    print("the ratio to alone is the median of each round's own ratio")
     for v in VARIANTS:
         s = seconds[v]
-        m = statistics.median(s)
-        print(f"{v:12} {m:.3f} s ({min(s):.3f}-{max(s):.3f})  {m / base:.2f}x alone")
+        ratios = [x / a for x, a in zip(s, seconds["alone"])]
+        print(f"{v:12} {statistics.median(s):.3f} s ({min(s):.3f}-{max(s):.3f})  "
+              f"{statistics.median(ratios):.2f}x alone ({min(ratios):.2f}-{max(ratios):.2f})")
 
 
 if __name__ == "__main__":
