@@ -7,9 +7,11 @@
 /// The simulation's tick, seconds: the firmware's [`civs_firmware::config::TICK_MS`].
 pub const TICK_S: f64 = civs_firmware::config::TICK_MS as f64 / 1000.0;
 
+mod bench_cmd;
 pub mod channel;
 pub mod cli;
 pub mod config;
+pub mod console;
 pub mod env;
 pub mod hil;
 pub mod ids;
@@ -18,6 +20,7 @@ pub mod metrics;
 pub mod plot;
 pub mod protocols;
 pub mod reproduce;
+pub mod run_args;
 pub mod sensors;
 pub mod sim;
 pub mod sumo;

@@ -14,7 +14,7 @@ fn main() -> ExitCode {
     match civs_sim::cli::main(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("civs: error: {}", civs_sim::cli::error_report(&e));
+            eprintln!("civs: error: {}", civs_sim::console::error_report(&e));
             ExitCode::FAILURE
         }
     }

@@ -291,7 +291,7 @@ pub fn train_command(args: &TrainArgs) -> anyhow::Result<()> {
         progress.transitions,
         progress.train_seconds,
         started.elapsed().as_secs_f64(),
-        crate::cli::machine_description(),
+        crate::console::machine_description(),
         args.out.display()
     );
     Ok(())

@@ -356,7 +356,7 @@ pub fn bench_udp(a: &BenchUdpArgs) -> anyhow::Result<UdpBench> {
     let first = ticks.first().map_or(&[][..], Vec::as_slice);
     drop(process);
     Ok(UdpBench {
-        machine: crate::cli::machine_description(),
+        machine: crate::console::machine_description(),
         obu: a.connect.map_or_else(
             || format!("civs-obu started here on {addr} (loopback)"),
             |c| format!("civs-obu at {c}"),

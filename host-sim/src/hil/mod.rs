@@ -27,10 +27,10 @@ use civs_hil::can::CanObuLink;
 use civs_hil::{FaultInjector, FaultSpec, Link, ObuLink, ObuProcess, SpawnError};
 use embedded_can::{Id, StandardId};
 
-use crate::cli::RunArgs;
 use crate::config::RunConfig;
 use crate::protocols::drl::{Drl, Model};
 use crate::protocols::ProtocolKind;
+use crate::run_args::RunArgs;
 use crate::sim::{self, ProtocolFactory, SimError, Simulation};
 
 use remote::{ObuPool, ObuSlot, ObuStats, RemoteObu};

@@ -172,7 +172,7 @@ impl Executor {
                     o.ran.push((spec.id.clone(), wall));
                 }
                 Err(e) => {
-                    let message = crate::cli::error_report(&e);
+                    let message = crate::console::error_report(&e);
                     self.say(bar, &format!("{}: FAILED: {message}", spec.id));
                     o.failed.push((spec.id.clone(), message));
                 }

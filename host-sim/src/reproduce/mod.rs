@@ -337,7 +337,7 @@ fn write_timing(
     let timing = serde_json::json!({
         "how": how,
         "wall_seconds": wall,
-        "machine": crate::cli::machine_description(),
+        "machine": crate::console::machine_description(),
         "jobs": executor.jobs,
         "threads_per_run": executor.threads_per_run,
         "runs_simulated": outcome.ran.iter().map(|(id, w)| serde_json::json!({"id": id, "wall_seconds": w})).collect::<Vec<_>>(),
@@ -384,7 +384,7 @@ fn publish(out: &Path, campaign: &Campaign, how: String, wall: f64) -> anyhow::R
         figures.push((figure.stem.clone(), figure.title.clone()));
     }
     let timing = report::Timing {
-        machine: crate::cli::machine_description(),
+        machine: crate::console::machine_description(),
         how,
         wall_seconds: wall,
         run_walls: runs
