@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use super::detection::{DetectionModel, NoiseModel};
 use super::geometry::wrap_angle;
+use super::validate::{check, SensorConfigError};
 
 /// One roof camera, mounted at the vehicle centre.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -25,24 +26,6 @@ impl Camera {
         let half = self.fov_deg.to_radians() * 0.5;
         distance <= self.range_m && wrap_angle(bearing - self.yaw_deg.to_radians()).abs() <= half
     }
-}
-
-/// Why a [`CameraConfig`] cannot be used.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SensorConfigError {
-    /// There is no camera at all.
-    #[error("sensors.cameras is empty: at least one camera is needed")]
-    NoCameras,
-    /// A parameter is outside its allowed range.
-    #[error("sensors.{key} = {value} is invalid: allowed {allowed}")]
-    InvalidParameter {
-        /// The key, e.g. `cameras[1].fov_deg` or `detection.p_max`.
-        key: String,
-        /// The value given.
-        value: f32,
-        /// The allowed values.
-        allowed: &'static str,
-    },
 }
 
 /// The camera rig and the detection model of every connected vehicle.
@@ -115,24 +98,6 @@ impl CameraConfig {
         }
         self.detection.validate()?;
         self.noise.validate()
-    }
-}
-
-/// `Ok` when `ok`, else the named parameter error.
-pub(super) fn check(
-    key: &str,
-    value: f32,
-    ok: bool,
-    allowed: &'static str,
-) -> Result<(), SensorConfigError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(SensorConfigError::InvalidParameter {
-            key: key.to_string(),
-            value,
-            allowed,
-        })
     }
 }
 

@@ -19,7 +19,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use super::camera::{check, SensorConfigError};
+use super::validate::{check, SensorConfigError};
 
 /// Parameters of the detection probability, Eq. D1.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -4,6 +4,10 @@ use std::hint::select_unpredictable;
 
 use crate::world::Point;
 
+/// Angular bins of the full circle in the per-observer occluder index (`occlusion.rs`, 1.4°
+/// each); the building horizon (`horizon.rs`) keeps one distance per two of them.
+pub const ANGULAR_BINS: usize = 256;
+
 /// `a × b`, the z component of the cross product.
 #[inline]
 fn cross(a: Point, b: Point) -> f32 {

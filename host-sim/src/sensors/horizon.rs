@@ -11,8 +11,7 @@
 
 use core::f32::consts::{PI, TAU};
 
-use super::geometry::{ceil_i64, fast_atan2, floor_i64, wrap_angle};
-use super::occlusion::ANGULAR_BINS;
+use super::geometry::{ceil_i64, fast_atan2, floor_i64, wrap_angle, ANGULAR_BINS};
 
 /// Bins of the horizon: coarser than the occluder index (each spans 2 of its bins), since the
 /// horizon only has to be tight on whole building faces.

@@ -18,6 +18,7 @@ pub mod grid;
 mod horizon;
 pub mod occlusion;
 mod standing;
+mod validate;
 mod world_index;
 
 use std::cell::RefCell;
@@ -26,9 +27,10 @@ use civs_firmware::messages::{ObjectClass, PerceivedObject};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-pub use camera::{Camera, CameraConfig, SensorConfigError};
+pub use camera::{Camera, CameraConfig};
 pub use detection::{DetectionModel, NoiseModel};
 pub use geometry::{fast_atan2, segments_intersect, wrap_angle};
+pub use validate::SensorConfigError;
 pub use world_index::SensingWorld;
 
 use crate::world::Agent;

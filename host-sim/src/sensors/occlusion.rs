@@ -19,8 +19,7 @@ use super::geometry::{fast_atan2, floor_i64, segment_hits_outline, wrap_angle};
 use super::horizon::Horizon;
 use crate::world::Point;
 
-/// Angular bins of the full circle in the per-observer index (1.4° each).
-pub const ANGULAR_BINS: usize = 256;
+pub use super::geometry::ANGULAR_BINS;
 
 /// Angular padding of every extent, radians: covers the 2e-5 rad error of [`fast_atan2`] on both
 /// the extent and the ray, and float rounding, with a wide margin.

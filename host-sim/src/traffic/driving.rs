@@ -7,8 +7,7 @@ use crate::world::{Agent, AgentKind};
 
 use super::geometry::Chain;
 use super::idm::Leader;
-use super::junction::Junctions;
-use super::placement::STOP_BACKOFF_M;
+use super::junction::{Junctions, STOP_BACKOFF_M};
 use super::BuiltinTraffic;
 
 /// Where a vehicle's front is.

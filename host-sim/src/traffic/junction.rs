@@ -25,6 +25,9 @@ use crate::world::{JunctionControl, Map};
 use super::geometry::{Chain, Obb, Path};
 use super::BuiltinTrafficError;
 
+/// Vehicles stopped for a line stand this far before it, metres.
+pub const STOP_BACKOFF_M: f32 = 0.5;
+
 /// Inflation of swept outlines on every side, metres.
 pub const SWEEP_MARGIN_M: f32 = 0.1;
 /// A vehicle holds its junction reservation at least until its rear is this far into the exit
@@ -329,7 +332,7 @@ impl Junctions {
     /// Length of `lane` a queue of cars can use: from its release point to its stop line less
     /// the standing distance before the line, metres.
     pub fn capacity(&self, lane: usize) -> f32 {
-        self.stop_line[lane][0] - super::placement::STOP_BACKOFF_M - self.release_at[lane][0]
+        self.stop_line[lane][0] - STOP_BACKOFF_M - self.release_at[lane][0]
     }
 
     /// What a vehicle of `class` costs a lane's queue beyond a car's accounting: its stop line

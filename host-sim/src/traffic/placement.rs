@@ -10,15 +10,13 @@ use rand::seq::SliceRandom;
 use rand::Rng;
 
 use super::geometry::Path;
-use super::junction::Junctions;
+use super::junction::{Junctions, STOP_BACKOFF_M};
 use super::{BuiltinTrafficError, CAR_SIZE_M};
 
 /// Least initial gap between vehicles, metres: IDM's s0 = 2 m plus the queue slack of
 /// [`driving::QUEUE_SLACK_M`](super::driving::QUEUE_SLACK_M), the gap the junction room
 /// accounting counts, so a lane filled at the start is exactly "full".
 pub const INITIAL_GAP_M: f32 = 2.5;
-/// Vehicles stopped for a line stand this far before it, metres.
-pub const STOP_BACKOFF_M: f32 = 0.5;
 
 fn usable(junctions: &Junctions, lane: usize) -> f32 {
     junctions.capacity(lane)
