@@ -11,59 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use super::artifacts::CheckpointInfo;
 use super::campaign::Campaign;
-use super::rundir::CompleteRun;
+use super::rundir::{CompleteRun, RunMetrics};
 use super::stats::{round9, Estimate};
-
-/// The parts of a run's `metrics.json` the campaign reads.
-#[derive(Clone, Debug, Deserialize)]
-pub struct RunMetrics {
-    /// Simulated seconds.
-    pub sim_seconds: f64,
-    /// Detection ratio within 75 m, per tick (the paper's reading).
-    pub detection_ratio: Option<f64>,
-    /// The same with 1 s of memory.
-    pub detection_ratio_tracked: Option<f64>,
-    /// From the own cameras alone.
-    pub detection_ratio_local: Option<f64>,
-    /// CPM packet reception ratio.
-    pub packet_reception_ratio: Option<f64>,
-    /// PRR per distance bin.
-    pub prr_by_distance: Vec<Bin>,
-    /// Object records per vehicle per second.
-    pub objects_per_vehicle_per_s: Option<f64>,
-    /// CPMs per vehicle per second.
-    pub cpms_per_vehicle_per_s: Option<f64>,
-    /// Mean CPM size, bytes.
-    pub mean_cpm_bytes: Option<f64>,
-    /// Mean channel load.
-    pub channel_load: Option<f64>,
-    /// Environmental Awareness Ratio.
-    pub ear: Option<f64>,
-    /// Share of vehicle-ticks that sent a CPM.
-    pub transmit_share: Option<f64>,
-    /// Age of information.
-    pub aoi: Aoi,
-    /// Wall seconds of the run (kept out of the results).
-    pub wall_seconds: f64,
-}
-
-/// A PRR distance bin.
-#[derive(Clone, Debug, Deserialize)]
-pub struct Bin {
-    /// Lower edge, m.
-    pub from_m: f64,
-    /// Upper edge, m.
-    pub to_m: f64,
-    /// PRR in it.
-    pub prr: Option<f64>,
-}
-
-/// Age of information.
-#[derive(Clone, Debug, Deserialize)]
-pub struct Aoi {
-    /// Mean, ms.
-    pub mean_ms: Option<f64>,
-}
 
 /// A metric of the results: its key, what it is, its unit.
 pub struct MetricInfo {
@@ -340,6 +289,7 @@ impl Results {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::reproduce::rundir::{Aoi, Bin};
 
     fn metrics(detection: f64, local: f64, cpms: f64, bytes: f64) -> RunMetrics {
         RunMetrics {
