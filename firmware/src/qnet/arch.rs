@@ -71,6 +71,18 @@ pub struct LayerShape {
 }
 
 impl LayerShape {
+    /// The output rows `lo..hi` whose kernel covers input row `y` (see [`covering`]).
+    #[inline]
+    pub fn covering_rows(&self, y: usize) -> (usize, usize) {
+        covering(y, self.pad, self.stride, self.kernel_h, self.out_h)
+    }
+
+    /// The output columns `lo..hi` whose kernel covers input column `x` (see [`covering`]).
+    #[inline]
+    pub fn covering_cols(&self, x: usize) -> (usize, usize) {
+        covering(x, self.pad, self.stride, self.kernel_w, self.out_w)
+    }
+
     /// Taps of one output value: `in_channels × kernel_h × kernel_w`.
     pub const fn taps(&self) -> usize {
         self.in_channels * self.kernel_h * self.kernel_w
@@ -215,3 +227,13 @@ const _: () = {
     assert!(MAX_TAPS == 896);
     assert!(TOTAL_MACS == 1_618_944);
 };
+
+/// The output positions `lo..hi` along one axis whose kernel covers input index `i`: tap
+/// `k = i + pad − o·stride` must lie in `0..kernel`.
+#[inline]
+fn covering(i: usize, pad: usize, stride: usize, kernel: usize, out: usize) -> (usize, usize) {
+    let reach = i + pad;
+    let lo = (reach + 1).saturating_sub(kernel).div_ceil(stride);
+    let hi = (reach / stride + 1).min(out);
+    (lo, hi)
+}

@@ -409,12 +409,12 @@ fn scatter_row(
 
 /// conv1's output rows whose kernel covers input row `y`.
 fn covering_rows(y: usize) -> (usize, usize) {
-    super::packed::covering(y, CONV1.pad, CONV1.stride, KH, CONV1.out_h)
+    CONV1.covering_rows(y)
 }
 
 /// conv1's output columns whose kernel covers cell `x`.
 fn covering_cols(x: usize) -> (usize, usize) {
-    super::packed::covering(x, CONV1.pad, CONV1.stride, KW, CONV1.out_w)
+    CONV1.covering_cols(x)
 }
 
 /// The kernel column that output column `ox` applies to cell `x`, if its kernel covers it.

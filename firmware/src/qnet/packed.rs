@@ -129,8 +129,8 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
         add: impl Fn(&[i8; OUT], &mut [A; OUT]),
     ) {
         let (c, y, x) = (usize::from(tap.c), usize::from(tap.y), usize::from(tap.x));
-        let (oy0, oy1) = covering(y, shape.pad, shape.stride, shape.kernel_h, shape.out_h);
-        let (ox0, ox1) = covering(x, shape.pad, shape.stride, shape.kernel_w, shape.out_w);
+        let (oy0, oy1) = shape.covering_rows(y);
+        let (ox0, ox1) = shape.covering_cols(x);
         for oy in oy0..oy1 {
             // oy ≥ oy0 keeps y + pad − oy·stride in 0..kernel_h.
             let ky = y + shape.pad - oy * shape.stride;
@@ -162,8 +162,8 @@ impl<const TAPS: usize, const OUT: usize, const POS: usize> Scatter<TAPS, OUT, P
     ) {
         let (y, x) = (usize::from(a.y), usize::from(a.x));
         let (ca, cb) = (usize::from(a.c), usize::from(b.c));
-        let (oy0, oy1) = covering(y, shape.pad, shape.stride, shape.kernel_h, shape.out_h);
-        let (ox0, ox1) = covering(x, shape.pad, shape.stride, shape.kernel_w, shape.out_w);
+        let (oy0, oy1) = shape.covering_rows(y);
+        let (ox0, ox1) = shape.covering_cols(x);
         for oy in oy0..oy1 {
             let ky = y + shape.pad - oy * shape.stride;
             let rows_a = self.rows.get((ca * shape.kernel_h + ky) * shape.kernel_w..);
@@ -562,17 +562,3 @@ fn input_taps(input: &[f32; INPUT_LEN], quant: TensorQuant, taps: &mut [Tap]) ->
     count
 }
 
-/// The output positions `lo..hi` along one axis whose kernel covers input index `i`: tap
-/// `k = i + pad − o·stride` must lie in `0..kernel`.
-pub(super) fn covering(
-    i: usize,
-    pad: usize,
-    stride: usize,
-    kernel: usize,
-    out: usize,
-) -> (usize, usize) {
-    let reach = i + pad;
-    let lo = (reach + 1).saturating_sub(kernel).div_ceil(stride);
-    let hi = (reach / stride + 1).min(out);
-    (lo, hi)
-}
