@@ -561,4 +561,3 @@ fn input_taps(input: &[f32; INPUT_LEN], quant: TensorQuant, taps: &mut [Tap]) ->
     }
     count
 }
-
