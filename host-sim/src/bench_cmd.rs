@@ -30,11 +30,7 @@ pub(crate) fn bench_sim(
     let result = sim::run(config, &mut |_, _| {})?;
     let r = &result.report;
     let speed = r.sim_seconds / r.wall_seconds.max(1e-9);
-    let build = if cfg!(debug_assertions) {
-        "debug build (use --release)"
-    } else {
-        "release build"
-    };
+    let build = crate::console::build_description();
     let st = &result.stages;
     print_out(&format!(
         "civs bench sim: {} {} vehicles, {}, {} s simulated in {:.3} s wall = {:.1}× real time\n\
@@ -73,7 +69,7 @@ fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>, rounds: u32) -> an
     let install = find_sumo()?;
     let leftovers = crate::sumo::cleanup::Leftovers::new();
     let mut cosim = config.clone();
-    let (routes, generated) = match &config.routes {
+    let routes = match &config.routes {
         Some(r) => {
             if save_routes.is_some() {
                 // (`--routes` on the command line is refused by clap; this is `routes` from
@@ -84,7 +80,7 @@ fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>, rounds: u32) -> an
                     r.display()
                 );
             }
-            (r.clone(), false)
+            r.clone()
         }
         None => {
             let dir = std::env::temp_dir().join(format!("civs-bench-{}", std::process::id()));
@@ -108,28 +104,15 @@ fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>, rounds: u32) -> an
             cosim
                 .sumo_args
                 .splice(0..0, ["--ignore-route-errors".to_string(), "true".into()]);
-            (file, true)
+            file
         }
     };
     cosim.routes = Some(routes.clone());
-    let mut args: Vec<String> = vec![
-        "-n".into(),
-        net.display().to_string(),
-        "-r".into(),
-        routes.display().to_string(),
-        "--step-length".into(),
-        "0.1".into(),
-        "--seed".into(),
-        config.seed.to_string(),
-        "--no-step-log".into(),
-        "true".into(),
-        "--end".into(),
-        format!("{}", f64::from(config.ticks()) / 10.0),
-    ];
-    if generated {
-        args.extend(["--ignore-route-errors".into(), "true".into()]);
-    }
-    args.extend(config.sumo_args.iter().cloned());
+    // SUMO alone runs with the co-simulation's own arguments, less TraCI, to the run's end.
+    let opts = sim::sumo_options(&cosim, net);
+    let mut args = opts.sumo_args(&opts.routes, None);
+    let end_s = (f64::from(config.ticks()) * opts.step_s * 1e6).round() / 1e6;
+    args.extend(["--end".into(), end_s.to_string()]);
 
     let mut samples = Vec::with_capacity(rounds as usize);
     let mut last = None;
@@ -140,11 +123,7 @@ fn bench_sumo(config: &RunConfig, save_routes: Option<&Path>, rounds: u32) -> an
     }
     let result = last.context("--rounds must be at least 1")?;
     let r = &result.report;
-    let build = if cfg!(debug_assertions) {
-        "debug build (use --release)"
-    } else {
-        "release build"
-    };
+    let build = crate::console::build_description();
     let users = r.road_users;
     // The median of one figure of the rounds with its unit and, over several rounds, its range.
     let figure = |f: &dyn Fn(&RoundSample) -> f64, digits: usize, unit: &str| {

@@ -19,6 +19,15 @@ pub fn machine_description() -> String {
     format!("{cores} cores available, {model}")
 }
 
+/// The build a benchmark ran in, for its report: a debug build's figures mean little.
+pub fn build_description() -> &'static str {
+    if cfg!(debug_assertions) {
+        "debug build (use --release)"
+    } else {
+        "release build"
+    }
+}
+
 /// Writes `text` to standard output; a closed pipe (`civs bench sim | head -1`) ends the output
 /// quietly instead of failing.
 pub fn print_out(text: &str) -> anyhow::Result<()> {

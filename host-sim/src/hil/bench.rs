@@ -414,11 +414,7 @@ fn await_decision(link: &mut ObuLink, cpm_follows: bool) -> anyhow::Result<Insta
 /// `civs bench udp`: run, print a table, write the JSON.
 pub fn main(a: &BenchUdpArgs) -> anyhow::Result<()> {
     let b = bench_udp(a)?;
-    let build = if cfg!(debug_assertions) {
-        "debug build (use --release)"
-    } else {
-        "release build"
-    };
+    let build = crate::console::build_description();
     let row = |name: &str, p: &Percentiles| {
         format!(
             "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} |\n",

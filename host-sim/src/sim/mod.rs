@@ -36,7 +36,7 @@ pub use obu::obu_config;
 pub use output::{write_outputs, OutputDir, OutputError, RoadUsers, RunReport, LOCK_FILE};
 pub use reward::RewardConfig;
 pub use run::{run, run_in_world, NothingSimulated, RunResult};
-pub use scenario::{build_world, build_world_at, trip_spec, World, SUMO_LOG};
+pub use scenario::{build_world, build_world_at, sumo_options, trip_spec, World, SUMO_LOG};
 pub use stages::StageTimes;
 
 use civs_model::env::Agent as Learning;

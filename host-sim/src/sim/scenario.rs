@@ -23,6 +23,17 @@ use super::SimError;
 /// The file in a run's folder that SUMO's stderr (its warnings and errors) goes to.
 pub const SUMO_LOG: &str = "sumo.log";
 
+/// How a run of `config` starts SUMO on `net`: its routes, seed, `sumo_args` and ticks (the trips
+/// to generate without routes, and the log, are the caller's).
+pub fn sumo_options(config: &RunConfig, net: &Path) -> SumoOptions {
+    let mut opts = SumoOptions::new(net);
+    opts.routes = config.routes.iter().cloned().collect();
+    opts.seed = config.seed;
+    opts.extra_args = config.sumo_args.clone();
+    opts.max_steps = Some(u64::from(config.ticks()));
+    opts
+}
+
 /// A map and the traffic driving on it.
 pub struct World {
     /// Roads and static occluders.
@@ -69,14 +80,10 @@ pub fn build_world_at(config: &RunConfig, out: Option<&Path>) -> Result<World, S
             let info = read_net_info(net, config.additional.as_deref())
                 .map_err(|e| world_error("cannot read the SUMO network", e))?;
             let mut warnings = Vec::new();
-            let mut opts = SumoOptions::new(net);
-            opts.routes = config.routes.iter().cloned().collect();
-            opts.seed = config.seed;
+            let mut opts = sumo_options(config, net);
             if opts.routes.is_empty() {
                 opts.trips = trip_spec(config, &info, &mut warnings)?;
             }
-            opts.extra_args = config.sumo_args.clone();
-            opts.max_steps = Some(u64::from(config.ticks()));
             opts.log = out.map(|dir| dir.join(SUMO_LOG));
             let traffic = TraciTraffic::launch_on(&opts, Some(&info))
                 .map_err(|e| world_error("cannot start SUMO", e))?;

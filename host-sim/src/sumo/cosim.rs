@@ -132,6 +132,41 @@ impl SumoOptions {
     }
 }
 
+impl SumoOptions {
+    /// The arguments SUMO runs with on `routes`: the network, the routes, the step, the seed, no
+    /// step log, with `traci_port` the TraCI server that quits at the end, `--ignore-route-errors`
+    /// for generated trips (no [`routes`](Self::routes) given), then
+    /// [`extra_args`](Self::extra_args). `civs bench sim` runs SUMO alone with the same (no port).
+    pub fn sumo_args(&self, routes: &[PathBuf], traci_port: Option<u16>) -> Vec<String> {
+        let routes: Vec<String> = routes.iter().map(|r| r.display().to_string()).collect();
+        let mut args: Vec<String> = vec![
+            "-n".into(),
+            self.net.display().to_string(),
+            "-r".into(),
+            routes.join(","),
+        ];
+        if let Some(port) = traci_port {
+            args.extend(["--remote-port".into(), port.to_string()]);
+        }
+        args.extend([
+            "--step-length".into(),
+            self.step_s.to_string(),
+            "--seed".into(),
+            self.seed.to_string(),
+            "--no-step-log".into(),
+            "true".into(),
+        ]);
+        if traci_port.is_some() {
+            args.extend(["--quit-on-end".into(), "true".into()]);
+        }
+        if self.routes.is_empty() {
+            args.extend(["--ignore-route-errors".into(), "true".into()]);
+        }
+        args.extend(self.extra_args.iter().cloned());
+        args
+    }
+}
+
 /// Why a step gave no agents.
 enum Stop {
     /// SUMO ended the simulation, or the step limit was reached.
@@ -630,30 +665,7 @@ impl TraciTraffic {
             _ => opts.routes.clone(),
         };
         let port = process::free_port()?;
-        let mut args: Vec<String> = vec![
-            "-n".into(),
-            opts.net.display().to_string(),
-            "-r".into(),
-            routes
-                .iter()
-                .map(|r| r.display().to_string())
-                .collect::<Vec<_>>()
-                .join(","),
-            "--remote-port".into(),
-            port.to_string(),
-            "--step-length".into(),
-            opts.step_s.to_string(),
-            "--seed".into(),
-            opts.seed.to_string(),
-            "--no-step-log".into(),
-            "true".into(),
-            "--quit-on-end".into(),
-            "true".into(),
-        ];
-        if opts.routes.is_empty() {
-            args.extend(["--ignore-route-errors".into(), "true".into()]);
-        }
-        args.extend(opts.extra_args.iter().cloned());
+        let args = opts.sumo_args(&routes, Some(port));
         let (child, stderr) = process::spawn(&install, &args, opts.log.as_deref(), &leftovers)?;
         // On an error from here on, `leftovers` kills and reaps the child.
         let stream = process::connect(&child, port, opts.connect_timeout, &stderr)?;
